@@ -1,0 +1,65 @@
+"""The ``dualrate`` command line.
+
+Each sub-command lives in its own module of :mod:`dualrate.commands` with two functions:
+``register(subparsers)`` adds its parser and sets ``func``; the parser's ``func(args)``
+returns the exit code. A bad input raises :class:`~dualrate.errors.InputError` (or
+``ValueError``), which becomes one line on stderr and exit code 2, with no traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import pkgutil
+import sys
+from collections.abc import Sequence
+from typing import NoReturn
+
+from dualrate.errors import InputError
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose usage errors are one line and exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with every sub-command of :mod:`dualrate.commands`."""
+    import dualrate.commands as commands
+
+    parser = _Parser(
+        prog="dualrate",
+        description="Packet-based dual-rate PID control for networked control systems "
+        "(Cuenca et al.): simulate, reproduce the paper, run over UDP.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        mod = importlib.import_module(f"dualrate.commands.{info.name}")
+        if hasattr(mod, "register"):
+            mod.register(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code = args.func(args)
+    except InputError as exc:
+        print(f"dualrate {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"dualrate {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"dualrate {args.command}: interrupted", file=sys.stderr)
+        return 130
+    return int(code or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Sub-commands of the ``dualrate`` CLI, one module each (see :mod:`dualrate.cli`)."""

@@ -1,0 +1,33 @@
+"""Bernoulli losses (paper 2.3), capped at ``max_consecutive`` losses in a row."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from dualrate.network.loss.base import LossModel, cap_runs
+
+
+@dataclass(frozen=True)
+class Bernoulli(LossModel):
+    """Each packet is lost with probability ``p``, independently, with at most
+    ``max_consecutive`` losses in a row (the paper's M; ``None`` for no cap).
+
+    >>> lost = Bernoulli(0.3, 3).sample(np.random.default_rng(1), 10000)
+    >>> bool(0.25 < lost.mean() < 0.31)
+    True
+    """
+
+    p: float
+    max_consecutive: int | None = None
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.p < 1:
+            raise ValueError("p: must be in [0, 1)")
+        if self.max_consecutive is not None and self.max_consecutive < 0:
+            raise ValueError("max_consecutive: must be non-negative")
+
+    def sample(self, rng: np.random.Generator, n: int) -> npt.NDArray[np.bool_]:
+        return cap_runs(rng.random(n) < self.p, self.max_consecutive)

@@ -1,0 +1,244 @@
+"""Plant: a continuous LTI model, its ZOH discretisations and the actuator nonlinearities.
+
+The plant is kept in *output-derivative* coordinates, ``z = O x`` with ``O`` the
+observability matrix of any minimal realisation, so that for an all-pole plant such as
+the crane axis ``6.3 / (s (s + 17.7))`` the state is ``[y, dy/dt]``. The sensed state
+``x_k`` of a measurement (paper 3.18) is therefore physical and is shared by a plant and
+a mismatched model of it.
+
+Examples
+--------
+>>> p = Plant.from_tf([6.3], [1.0, 17.7, 0.0], saturation=1.0)
+>>> d = p.discretise(0.1)
+>>> d.A.shape, d.B.shape, d.C.shape
+((2, 2), (2, 1), (1, 2))
+>>> round(float(p.actuate(3.0)), 3)
+1.0
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import Literal
+
+import control
+import numpy as np
+import numpy.typing as npt
+
+FloatArray = npt.NDArray[np.float64]
+DeadZoneModel = Literal["shift", "cut"]
+
+
+@dataclass(frozen=True)
+class Actuation:
+    """Static actuator nonlinearity between the commanded and the effective input.
+
+    Attributes
+    ----------
+    saturation : float or None
+        Symmetric saturation limit, in control action units (c.a.u.); ``None`` for none.
+    dead_zone : float or None
+        Half-width of the dead zone, c.a.u.; ``None`` for none.
+    dead_zone_model : {"shift", "cut"}
+        ``"shift"``: ``u - sign(u) dz`` outside the zone (a motor's static friction);
+        ``"cut"``: ``u`` unchanged outside the zone.
+    compensation : bool
+        Dead-zone compensation in the actuator: a commanded ``u != 0`` is pre-shifted by
+        ``sign(u) dz`` before the saturation, as practitioners do on such drives.
+    """
+
+    saturation: float | None = None
+    dead_zone: float | None = None
+    dead_zone_model: DeadZoneModel = "shift"
+    compensation: bool = False
+
+    def __post_init__(self) -> None:
+        if self.saturation is not None and not self.saturation > 0:
+            raise ValueError("saturation: must be positive")
+        if self.dead_zone is not None and not self.dead_zone >= 0:
+            raise ValueError("dead_zone: must be non-negative")
+        if self.dead_zone_model not in ("shift", "cut"):
+            raise ValueError("dead_zone_model: must be 'shift' or 'cut'")
+
+    @property
+    def is_linear(self) -> bool:
+        """True when neither saturation nor dead zone is present."""
+        return self.saturation is None and not self.dead_zone
+
+    def __call__(self, u: float | FloatArray) -> float | FloatArray:
+        """Effective plant input for a commanded ``u`` (scalar or array)."""
+        v = np.asarray(u, dtype=float)
+        dz = self.dead_zone or 0.0
+        if self.compensation and dz:
+            v = v + np.sign(v) * dz
+        if self.saturation is not None:
+            v = np.clip(v, -self.saturation, self.saturation)
+        if dz:
+            inside = np.abs(v) <= dz
+            if self.dead_zone_model == "shift":
+                v = np.where(inside, 0.0, v - np.sign(v) * dz)
+            else:
+                v = np.where(inside, 0.0, v)
+        if np.ndim(v) == 0:
+            return float(v)
+        return v
+
+
+@dataclass(frozen=True)
+class Discrete:
+    """ZOH discretisation ``x+ = A x + B u``, ``y = C x`` at period ``dt`` (seconds)."""
+
+    dt: float
+    A: FloatArray
+    B: FloatArray
+    C: FloatArray
+
+    def step(self, x: FloatArray, u: float) -> FloatArray:
+        """One period with constant input ``u``."""
+        return self.A @ x + self.B[:, 0] * u
+
+    def output(self, x: FloatArray) -> float:
+        """Output ``C x``."""
+        return float(self.C[0] @ x)
+
+
+@dataclass(frozen=True)
+class Segments:
+    """Precomputed powers to advance ``n`` periods of a :class:`Discrete` at once.
+
+    ``Apow[n] = A^n`` and ``Gam[n] = sum_{m<n} A^m B``, for ``n = 0..n_max``, so that
+    ``x_{l+n} = Apow[n] x_l + Gam[n] u`` for a constant input, and the outputs inside the
+    interval are ``CA[:n] @ x_l + CG[:n] * u`` (one matrix product).
+    """
+
+    Apow: FloatArray
+    Gam: FloatArray
+    CA: FloatArray
+    CG: FloatArray
+
+    @classmethod
+    def build(cls, d: Discrete, n_max: int) -> Segments:
+        nx = d.A.shape[0]
+        Apow = np.empty((n_max + 1, nx, nx))
+        Gam = np.empty((n_max + 1, nx))
+        Apow[0] = np.eye(nx)
+        Gam[0] = 0.0
+        b = d.B[:, 0]
+        for n in range(1, n_max + 1):
+            Apow[n] = d.A @ Apow[n - 1]
+            Gam[n] = Gam[n - 1] + Apow[n - 1] @ b
+        CA = np.einsum("j,njk->nk", d.C[0], Apow)
+        CG = Gam @ d.C[0]
+        return cls(Apow, Gam, CA, CG)
+
+    def advance(self, x: FloatArray, u: float, n: int) -> tuple[FloatArray, FloatArray]:
+        """Outputs at the ``n`` instants of the interval and the state after it."""
+        y = self.CA[:n] @ x + self.CG[:n] * u
+        return y, self.Apow[n] @ x + self.Gam[n] * u
+
+
+def _output_derivative_form(sys: control.StateSpace) -> control.StateSpace:
+    A, B, C = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)
+    O = np.asarray(control.obsv(A, C))
+    if np.linalg.matrix_rank(O) < A.shape[0]:
+        raise ValueError("plant: realisation is not observable")
+    Oi = np.linalg.inv(O)
+    return control.ss(O @ A @ Oi, O @ B, C @ Oi, np.asarray(sys.D))
+
+
+@dataclass(frozen=True)
+class Plant:
+    """A SISO continuous LTI plant with its actuator.
+
+    Parameters
+    ----------
+    sys : control.TransferFunction or control.StateSpace
+        Continuous-time model (strictly proper).
+    actuation : Actuation
+        Saturation and dead zone of the actuator.
+    """
+
+    sys: control.TransferFunction | control.StateSpace
+    actuation: Actuation = field(default_factory=Actuation)
+
+    def __post_init__(self) -> None:
+        if not control.isctime(self.sys, strict=True):
+            raise ValueError("plant: model must be continuous-time")
+        if self.sys.ninputs != 1 or self.sys.noutputs != 1:
+            raise ValueError("plant: model must be SISO")
+        if np.any(np.asarray(control.ss(self.sys).D) != 0):
+            raise ValueError("plant: model must be strictly proper")
+
+    @classmethod
+    def from_tf(
+        cls,
+        num: list[float] | FloatArray,
+        den: list[float] | FloatArray,
+        *,
+        saturation: float | None = None,
+        dead_zone: float | None = None,
+        dead_zone_model: DeadZoneModel = "shift",
+        compensation: bool = False,
+    ) -> Plant:
+        """Plant from numerator and denominator coefficients (highest power first)."""
+        return cls(
+            control.tf(list(num), list(den)),
+            Actuation(saturation, dead_zone, dead_zone_model, compensation),
+        )
+
+    @cached_property
+    def ss(self) -> control.StateSpace:
+        """State-space model in output-derivative coordinates."""
+        return _output_derivative_form(control.ss(self.sys))
+
+    @property
+    def order(self) -> int:
+        """Number of states."""
+        return int(self.ss.nstates)
+
+    def discretise(self, dt: float) -> Discrete:
+        """ZOH discretisation at period ``dt`` (seconds), via :func:`control.c2d`."""
+        if not dt > 0:
+            raise ValueError("dt: must be positive")
+        d = control.c2d(self.ss, dt, method="zoh")
+        return Discrete(dt, np.asarray(d.A), np.asarray(d.B), np.asarray(d.C))
+
+    def actuate(self, u: float | FloatArray) -> float | FloatArray:
+        """Effective input for a commanded action ``u``."""
+        return self.actuation(u)
+
+    def with_mismatch(self, q: float, r: float) -> Plant:
+        """The plant that differs from this model by ``q`` % less gain and ``r`` % less tau.
+
+        Every non-zero pole ``p = -1/tau`` becomes ``-1/(tau (1 - r/100))`` and the
+        high-frequency gain is multiplied by ``1 - q/100``: for ``K / (s (s + 1/tau))``
+        this is the paper's ``q % dK`` and ``r % dtau`` (DESIGN.md finding 3).
+
+        >>> p = Plant.from_tf([6.3], [1.0, 17.7, 0.0]).with_mismatch(20, 0)
+        >>> [round(float(c), 3) for c in p.tf_coefficients()[0]]
+        [5.04]
+        """
+        if not 0 <= q < 100:
+            raise ValueError("q: must be in [0, 100) percent")
+        if not 0 <= r < 100:
+            raise ValueError("r: must be in [0, 100) percent")
+        tf = control.tf(self.sys)
+        num = np.asarray(tf.num[0][0], dtype=float)
+        den = np.asarray(tf.den[0][0], dtype=float)
+        num, den = num / den[0], den / den[0]
+        poles = np.roots(den)
+        zeros = np.roots(num) if len(num) > 1 else np.array([])
+        gain = num[0] * (1 - q / 100)
+        scale = 1.0 / (1 - r / 100)
+        new_poles = np.where(np.abs(poles) > 1e-12, poles * scale, 0.0)
+        new_den = np.real(np.poly(new_poles))
+        new_num = gain * np.real(np.poly(zeros)) if len(zeros) else np.array([gain])
+        return Plant(control.tf(list(new_num), list(new_den)), self.actuation)
+
+    def tf_coefficients(self) -> tuple[FloatArray, FloatArray]:
+        """Numerator and denominator, normalised to a monic denominator."""
+        tf = control.tf(self.sys)
+        num = np.asarray(tf.num[0][0], dtype=float)
+        den = np.asarray(tf.den[0][0], dtype=float)
+        return num / den[0], den / den[0]

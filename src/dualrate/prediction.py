@@ -1,0 +1,174 @@
+"""Prediction stage at the remote side (paper 3.18-3.23).
+
+Each sensor period the stage resets its state from the sensed (or estimated) ``x_k``
+(3.18), then iterates ``i = 1..H``: it builds the N PD actions of period ``k+i-1`` from
+the PI actions (3.19 for DD, 3.20 for DI), simulates the model over that period (3.21 at
+the basic period with the non-uniform pattern for DD, 3.22 at T with the uniform pattern
+for DI) and forms the next PI estimate from the estimated output (3.23).
+
+Examples
+--------
+>>> from dualrate.config import ControllerConfig, Timing
+>>> from dualrate.plant import Plant
+>>> cfg = ControllerConfig(Timing(T=0.1, N=2, t=0.001), Kp=12.0, Td=0.01, Ti=3.5, M=3)
+>>> model = Plant.from_tf([6.3], [1.0, 17.7, 0.0])
+>>> pred = Predictor(cfg, model, "di")
+>>> p = pred.predict(k=0, x=(0.0, 0.0), y=0.0, u_pi=0.0, u_pi_prev=0.0, e=0.0,
+...                  references=[0.0, 0.0, 0.0, 0.0], u_held=0.0)
+>>> p.u_pi
+(0.0, 0.0, 0.0)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from dualrate.config import ControllerConfig
+from dualrate.plant import FloatArray, Plant, Segments
+
+PDKind = Literal["di", "dd"]
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """Estimates made at period ``k`` for periods ``k+1 .. k+H``.
+
+    Attributes
+    ----------
+    k : int
+        Period the prediction was made at.
+    u_pi : tuple of float
+        ``u^_PI,k+i``, i = 1..H.
+    y : tuple of float
+        ``y^_k+i``.
+    x : tuple of tuple of float
+        ``x^_k+i``.
+    u_held : tuple of float
+        The action in force at the start of period ``k+i`` (the last action of ``k+i-1``).
+    """
+
+    k: int
+    u_pi: tuple[float, ...]
+    y: tuple[float, ...]
+    x: tuple[tuple[float, ...], ...]
+    u_held: tuple[float, ...]
+
+    def at(self, k: int) -> tuple[float, float, tuple[float, ...], float] | None:
+        """``(u_pi, y, x, u_held)`` estimated for period ``k``, or ``None``."""
+        i = k - self.k - 1
+        if 0 <= i < len(self.u_pi):
+            return self.u_pi[i], self.y[i], self.x[i], self.u_held[i]
+        return None
+
+
+class Predictor:
+    """The cascade of Figure 2 for one PD kind.
+
+    Parameters
+    ----------
+    config : ControllerConfig
+        Gains, timing, horizon and the DD schedule.
+    model : Plant
+        The model the prediction runs (it may differ from the real plant).
+    kind : {"di", "dd"}
+        Which fast PD the actuator runs, hence which pattern is predicted.
+    """
+
+    def __init__(self, config: ControllerConfig, model: Plant, kind: PDKind) -> None:
+        if kind not in ("di", "dd"):
+            raise ValueError("kind: must be 'di' or 'dd'")
+        self.config = config
+        self.model = model
+        self.kind = kind
+        tm = config.timing
+        self._fast = model.discretise(tm.T)
+        self._seg = Segments.build(model.discretise(tm.t), tm.steps_per_period)
+        self._actuate = model.actuate if config.predict_nonlinearities else (lambda u: u)
+        self._pd = config.pd()
+        self._pd_mode = config.pd(config.tau_mode)
+        self._pd_wait = config.pd(config.wait_dd)
+        self._n_mode = tm.steps(config.tau_mode)
+        self._n_wait = tm.steps(config.wait_dd)
+
+    def _period_di(self, x: FloatArray, u_pi: float, u_pi_prev: float) -> tuple[FloatArray, float]:
+        A, b = self._fast.A, self._fast.B[:, 0]
+        a = 0.0
+        for j in range(self.config.timing.N):
+            a = self._pd.slot(j, u_pi, u_pi_prev)
+            x = A @ x + b * float(self._actuate(a))
+        return x, a
+
+    def _period_dd(
+        self, x: FloatArray, u_pi: float, u_pi_prev: float, u_held: float, first: bool
+    ) -> tuple[FloatArray, float]:
+        tm = self.config.timing
+        pd, n_hold = (self._pd_mode, self._n_mode) if first else (self._pd_wait, self._n_wait)
+        seg = self._seg
+        # [0, tau): the held action; then slot j from max(jL, n_hold) to (j+1)L.
+        n = min(n_hold, tm.steps_per_period)
+        if n > 0:
+            x = seg.Apow[n] @ x + seg.Gam[n] * float(self._actuate(u_held))
+        a = u_held
+        for j in range(tm.N):
+            lo, hi = max(j * tm.L, n_hold), (j + 1) * tm.L
+            if hi <= lo:
+                continue
+            a = pd.slot(j, u_pi, u_pi_prev)
+            x = seg.Apow[hi - lo] @ x + seg.Gam[hi - lo] * float(self._actuate(a))
+        return x, a
+
+    def predict(
+        self,
+        *,
+        k: int,
+        x: Sequence[float] | FloatArray,
+        y: float,
+        u_pi: float,
+        u_pi_prev: float,
+        e: float,
+        references: Sequence[float],
+        u_held: float,
+    ) -> Prediction:
+        """Estimates for periods ``k+1 .. k+H`` from the (actual or estimated) period k.
+
+        Parameters
+        ----------
+        k : int
+            Current sensor period.
+        x, y : state and output at ``k NT`` (actual or estimated), used to reset (3.18).
+        u_pi : float
+            PI action of period k (actual or estimated).
+        u_pi_prev : float
+            PI action of period k-1 (the rate converter's previous value).
+        e : float
+            Error ``r_k - y_k`` that produced ``u_pi``.
+        references : sequence of float
+            ``r_k .. r_{k+H}``.
+        u_held : float
+            Action in force at ``k NT`` (DD: held over ``[0, tau)``).
+        """
+        H = self.config.horizon
+        if len(references) < H + 1:
+            raise ValueError("references: need r_k .. r_{k+H}")
+        alpha = self.config.pi.alpha
+        xs = np.asarray(x, dtype=float)
+        out_u, out_y, out_x, out_h = [], [], [], []
+        cur, prev, err, held = u_pi, u_pi_prev, e, u_held
+        for i in range(1, H + 1):
+            if self.kind == "di":
+                xs, held = self._period_di(xs, cur, prev)
+            else:
+                xs, held = self._period_dd(xs, cur, prev, held, first=i == 1)
+            y_next = float(self._fast.C[0] @ xs)
+            e_next = references[i] - y_next
+            u_next = cur + e_next - alpha * err  # (3.23)
+            out_u.append(u_next)
+            out_y.append(y_next)
+            out_x.append(tuple(float(v) for v in xs))
+            out_h.append(held)
+            prev, cur, err = cur, u_next, e_next
+        return Prediction(k, tuple(out_u), tuple(out_y), tuple(out_x), tuple(out_h))

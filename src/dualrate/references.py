@@ -1,0 +1,118 @@
+"""Reference signals ``r(t)``: filtered steps, a table from CSV, and sinusoids.
+
+>>> r = FilteredSteps(times=(0.0,), levels=(1.0,), filter_tau=0.5, order=1)
+>>> round(r(0.5), 4)
+0.6321
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dualrate.errors import InputError
+
+
+@dataclass(frozen=True)
+class FilteredSteps:
+    """Steps to ``levels[i]`` at ``times[i]`` (s) through a low-pass prefilter.
+
+    ``order`` 1: ``1/(tau s + 1)``; ``order`` 2: ``1/(tau s + 1)^2`` (no kink at the step).
+    The filter is evaluated in closed form, so ``r(t)`` is exact at any instant.
+    """
+
+    times: tuple[float, ...]
+    levels: tuple[float, ...]
+    filter_tau: float
+    order: int = 2
+
+    def __post_init__(self) -> None:
+        if len(self.times) != len(self.levels) or not self.times:
+            raise ValueError("levels: one level per step time is needed")
+        if any(b < a for a, b in zip(self.times, self.times[1:], strict=False)):
+            raise ValueError("times: must be non-decreasing")
+        if not self.filter_tau >= 0:
+            raise ValueError("filter_tau: must be non-negative")
+        if self.order not in (1, 2):
+            raise ValueError("order: must be 1 or 2")
+
+    def __call__(self, t: float) -> float:
+        out, prev = 0.0, 0.0
+        for ti, lv in zip(self.times, self.levels, strict=True):
+            if t < ti:
+                break
+            s = t - ti
+            if self.filter_tau == 0:
+                g = 1.0
+            else:
+                a = s / self.filter_tau
+                g = 1 - math.exp(-a) if self.order == 1 else 1 - (1 + a) * math.exp(-a)
+            out += (lv - prev) * g
+            prev = lv
+        return out
+
+
+@dataclass(frozen=True)
+class Sinusoid:
+    """``offset + amplitude sin(2 pi f t + phase)`` after a start ramp of ``ramp`` s."""
+
+    amplitude: float
+    frequency: float
+    phase: float = 0.0
+    offset: float = 0.0
+    ramp: float = 0.0
+
+    def __call__(self, t: float) -> float:
+        w = min(1.0, t / self.ramp) if self.ramp > 0 else 1.0
+        return self.offset + w * self.amplitude * math.sin(
+            2 * math.pi * self.frequency * t + self.phase
+        )
+
+
+@dataclass(frozen=True)
+class Table:
+    """Piecewise-linear reference through ``(t, r)`` points; held outside their span."""
+
+    t: tuple[float, ...]
+    r: tuple[float, ...]
+
+    def __call__(self, t: float) -> float:
+        return float(np.interp(t, self.t, self.r))
+
+    @classmethod
+    def read_csv(cls, path: str | Path) -> Table:
+        """Read columns ``t,r``; :class:`InputError` on bad content."""
+        name = str(path)
+        try:
+            with open(path, newline="") as f:
+                rows = list(csv.DictReader(f))
+                header = rows[0].keys() if rows else []
+        except OSError as exc:
+            raise InputError(name, "file", exc.strerror or "cannot be read") from None
+        for col in ("t", "r"):
+            if col not in header:
+                raise InputError(name, col, "missing column")
+        ts: list[float] = []
+        rs: list[float] = []
+        for i, row in enumerate(rows, start=2):
+            for col, dest in (("t", ts), ("r", rs)):
+                try:
+                    v = float(row[col])
+                except (TypeError, ValueError):
+                    raise InputError(name, col, f"line {i}: not a number") from None
+                if not math.isfinite(v):
+                    raise InputError(name, col, f"line {i}: not a finite number")
+                dest.append(v)
+        if any(b <= a for a, b in zip(ts, ts[1:], strict=False)):
+            raise InputError(name, "t", "must be strictly increasing")
+        return cls(tuple(ts), tuple(rs))
+
+
+def sample(reference: FilteredSteps | Sinusoid | Table, times: Sequence[float]) -> list[float]:
+    """``r`` at each of ``times``."""
+    return [reference(float(t)) for t in times]
