@@ -1,0 +1,1 @@
+"""Real-time UDP runtime: protocol, impairment relay, remote and local processes."""

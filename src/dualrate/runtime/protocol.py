@@ -1,0 +1,231 @@
+"""Wire format of the UDP runtime: versioned, binary (``struct``), authenticated.
+
+Every datagram is ``header || payload || tag`` (network byte order, see ``docs/protocol.md``):
+
+=========  ======  ==========================================================
+field      type    meaning
+=========  ======  ==========================================================
+magic      2s      ``b"DR"``
+version    B       :data:`VERSION`
+kind       B       1 = measurement (local -> remote), 2 = control (remote -> local)
+flags      H       bit 0: measured (control); bit 1: insecure (no key, zero tag)
+plant_id   I       plant identifier
+session    Q       sender's session id, random at each process start
+seq        I       sender's sequence number on this link (anti-replay)
+k          i       sensor-period index
+sent_at    d       sender's clock at sending, s
+=========  ======  ==========================================================
+
+Measurement payload: ``y`` (d), ``u_last`` (d), ``nx`` (B), then ``nx`` doubles of state.
+Control payload: ``n`` (B) = H + 1, then ``n`` doubles ``u_PI,k .. u^_PI,k+H``.
+Tag: HMAC-SHA256 over header and payload, truncated to 16 bytes (as RFC 4868 does); sixteen
+zero bytes with the insecure flag when no key is used.
+
+:func:`decode` turns any byte string into a :class:`Datagram` or raises
+:class:`ProtocolError` (with a ``reason``), and never anything else.
+
+Examples
+--------
+>>> key = bytes(32)
+>>> m = Datagram.measurement(plant_id=7, session=1, seq=0, k=3, sent_at=0.6, y=0.01,
+...                          x=(0.01, 0.0), u_last=0.1)
+>>> d = decode(encode(m, key), key)
+>>> (d.kind, d.plant_id, d.k, d.x)
+(1, 7, 3, (0.01, 0.0))
+"""
+
+from __future__ import annotations
+
+import hmac
+import math
+import struct
+from dataclasses import dataclass
+from hashlib import sha256
+
+MAGIC = b"DR"
+VERSION = 1
+MEASUREMENT = 1
+CONTROL = 2
+FLAG_MEASURED = 0x1
+FLAG_INSECURE = 0x2
+TAG_SIZE = 16
+KEY_SIZE = 32
+MAX_STATES = 16
+MAX_ACTIONS = 64
+
+_HEADER = struct.Struct("!2sBBHIQIid")
+_MEAS = struct.Struct("!ddB")
+_CTRL = struct.Struct("!B")
+HEADER_SIZE = _HEADER.size
+MAX_SIZE = HEADER_SIZE + _MEAS.size + 8 * max(MAX_STATES, MAX_ACTIONS) + TAG_SIZE
+
+
+class ProtocolError(ValueError):
+    """A datagram that is not a valid packet; ``reason`` is a short machine-readable word."""
+
+    def __init__(self, reason: str, detail: str = "") -> None:
+        self.reason = reason
+        super().__init__(f"{reason}: {detail}" if detail else reason)
+
+
+@dataclass(frozen=True)
+class Datagram:
+    """A decoded packet of either kind.
+
+    Attributes
+    ----------
+    kind : int
+        :data:`MEASUREMENT` or :data:`CONTROL`.
+    plant_id, session, seq, k : int
+        Header fields (see the module docstring).
+    sent_at : float
+        Sender's clock, s.
+    flags : int
+        Header flags.
+    y, u_last : float
+        Measurement: output and action in force at ``k NT``.
+    x : tuple of float
+        Measurement: sensed state.
+    u_pi : tuple of float
+        Control: ``u_PI,k`` and the H estimates.
+    """
+
+    kind: int
+    plant_id: int
+    session: int
+    seq: int
+    k: int
+    sent_at: float
+    flags: int = 0
+    y: float = 0.0
+    u_last: float = 0.0
+    x: tuple[float, ...] = ()
+    u_pi: tuple[float, ...] = ()
+
+    @property
+    def measured(self) -> bool:
+        """Control packet built from an arrived measurement."""
+        return bool(self.flags & FLAG_MEASURED)
+
+    @property
+    def insecure(self) -> bool:
+        """Sent without a key."""
+        return bool(self.flags & FLAG_INSECURE)
+
+    @classmethod
+    def measurement(
+        cls,
+        *,
+        plant_id: int,
+        session: int,
+        seq: int,
+        k: int,
+        sent_at: float,
+        y: float,
+        x: tuple[float, ...],
+        u_last: float,
+    ) -> Datagram:
+        """A measurement packet."""
+        return cls(MEASUREMENT, plant_id, session, seq, k, sent_at, 0, y, u_last, tuple(x))
+
+    @classmethod
+    def control(
+        cls,
+        *,
+        plant_id: int,
+        session: int,
+        seq: int,
+        k: int,
+        sent_at: float,
+        u_pi: tuple[float, ...],
+        measured: bool,
+    ) -> Datagram:
+        """A control packet."""
+        flags = FLAG_MEASURED if measured else 0
+        return cls(CONTROL, plant_id, session, seq, k, sent_at, flags, u_pi=tuple(u_pi))
+
+
+def tag(key: bytes, data: bytes) -> bytes:
+    """HMAC-SHA256 of ``data`` truncated to :data:`TAG_SIZE` bytes."""
+    return hmac.new(key, data, sha256).digest()[:TAG_SIZE]
+
+
+def encode(d: Datagram, key: bytes | None) -> bytes:
+    """Serialise and authenticate (``key=None``: insecure, zero tag)."""
+    flags = d.flags & ~FLAG_INSECURE
+    if key is None:
+        flags |= FLAG_INSECURE
+    head = _HEADER.pack(MAGIC, VERSION, d.kind, flags, d.plant_id, d.session, d.seq, d.k, d.sent_at)
+    if d.kind == MEASUREMENT:
+        if len(d.x) > MAX_STATES:
+            raise ValueError("x: too many states")
+        body = _MEAS.pack(d.y, d.u_last, len(d.x)) + struct.pack(f"!{len(d.x)}d", *d.x)
+    elif d.kind == CONTROL:
+        if not 1 <= len(d.u_pi) <= MAX_ACTIONS:
+            raise ValueError("u_pi: need 1 to 64 actions")
+        body = _CTRL.pack(len(d.u_pi)) + struct.pack(f"!{len(d.u_pi)}d", *d.u_pi)
+    else:
+        raise ValueError("kind: must be MEASUREMENT or CONTROL")
+    msg = head + body
+    return msg + (bytes(TAG_SIZE) if key is None else tag(key, msg))
+
+
+def decode(data: bytes, key: bytes | None) -> Datagram:
+    """Parse and verify a datagram.
+
+    With a ``key``, the tag must verify and an insecure packet is refused; with
+    ``key=None`` only insecure packets are accepted. Work is bounded by :data:`MAX_SIZE`.
+
+    Raises
+    ------
+    ProtocolError
+        ``reason`` is one of ``size``, ``magic``, ``version``, ``kind``, ``length``,
+        ``insecure``, ``secure``, ``tag``, ``value``.
+    """
+    if not isinstance(data, bytes | bytearray | memoryview):
+        raise ProtocolError("size", "not bytes")
+    data = bytes(data)
+    n = len(data)
+    if n < HEADER_SIZE + TAG_SIZE + 1 or n > MAX_SIZE:
+        raise ProtocolError("size", f"{n} bytes")
+    magic, version, kind, flags, plant_id, session, seq, k, sent_at = _HEADER.unpack_from(data)
+    if magic != MAGIC:
+        raise ProtocolError("magic")
+    if version != VERSION:
+        raise ProtocolError("version", str(version))
+    if kind not in (MEASUREMENT, CONTROL):
+        raise ProtocolError("kind", str(kind))
+    msg, got = data[:-TAG_SIZE], data[-TAG_SIZE:]
+    insecure = bool(flags & FLAG_INSECURE)
+    if key is None:
+        if not insecure:
+            raise ProtocolError("secure", "authenticated packet but no key")
+        if got != bytes(TAG_SIZE):
+            raise ProtocolError("tag")
+    else:
+        if insecure:
+            raise ProtocolError("insecure", "unauthenticated packet")
+        if not hmac.compare_digest(got, tag(key, msg)):
+            raise ProtocolError("tag")
+    off = HEADER_SIZE
+    if kind == MEASUREMENT:
+        if len(msg) < off + _MEAS.size:
+            raise ProtocolError("length")
+        y, u_last, nx = _MEAS.unpack_from(msg, off)
+        off += _MEAS.size
+        if nx > MAX_STATES or len(msg) != off + 8 * nx:
+            raise ProtocolError("length")
+        x = struct.unpack_from(f"!{nx}d", msg, off)
+        values = (sent_at, y, u_last, *x)
+        d = Datagram(kind, plant_id, session, seq, k, sent_at, flags, y, u_last, tuple(x))
+    else:
+        (na,) = _CTRL.unpack_from(msg, off)
+        off += _CTRL.size
+        if not 1 <= na <= MAX_ACTIONS or len(msg) != off + 8 * na:
+            raise ProtocolError("length")
+        u = struct.unpack_from(f"!{na}d", msg, off)
+        values = (sent_at, *u)
+        d = Datagram(kind, plant_id, session, seq, k, sent_at, flags, u_pi=tuple(u))
+    if not all(math.isfinite(v) for v in values):
+        raise ProtocolError("value", "non-finite number")
+    return d
