@@ -1,0 +1,96 @@
+"""Plant: ZOH discretisation (3.1-3.2a) against closed forms, nonlinearities, mismatch."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from dualrate.plant import Actuation, Plant, Segments
+
+K, a = 6.3, 17.7
+
+
+def zoh_closed_form(dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """ZOH of K/(s(s+a)) in [y, dy/dt] coordinates, worked by hand."""
+    e = math.exp(-a * dt)
+    A = np.array([[1.0, (1 - e) / a], [0.0, e]])
+    B = np.array([[K * (dt / a - (1 - e) / a**2)], [K * (1 - e) / a]])
+    return A, B
+
+
+@pytest.mark.parametrize("dt", [0.001, 0.1, 0.2])
+def test_zoh_matches_closed_form(linear_plant: Plant, dt: float) -> None:
+    d = linear_plant.discretise(dt)
+    A, B = zoh_closed_form(dt)
+    assert_allclose(d.A, A, rtol=1e-10, atol=1e-13)
+    assert_allclose(d.B, B, rtol=1e-10, atol=1e-13)
+    assert_allclose(d.C, [[1.0, 0.0]], atol=1e-12)
+
+
+def test_rates_share_state_coordinates(linear_plant: Plant) -> None:
+    """Two steps at T equal one step at NT = 2T with the same input (consistent x)."""
+    dT, dNT = linear_plant.discretise(0.1), linear_plant.discretise(0.2)
+    x = np.array([0.01, -0.2])
+    assert_allclose(dT.step(dT.step(x, 0.3), 0.3), dNT.step(x, 0.3), rtol=1e-12)
+
+
+def test_segments_equal_repeated_steps(linear_plant: Plant) -> None:
+    d = linear_plant.discretise(0.001)
+    seg = Segments.build(d, 200)
+    x0 = np.array([0.02, 0.1])
+    x, ys = x0.copy(), []
+    for _ in range(137):
+        ys.append(d.output(x))
+        x = d.step(x, -0.4)
+    y_seg, x_seg = seg.advance(x0, -0.4, 137)
+    assert_allclose(y_seg, ys, rtol=1e-12, atol=1e-15)
+    assert_allclose(x_seg, x, rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize(
+    ("act", "u", "expected"),
+    [
+        (Actuation(saturation=1.0), 1.7, 1.0),
+        (Actuation(saturation=1.0), -3.0, -1.0),
+        (Actuation(dead_zone=0.06), 0.05, 0.0),
+        (Actuation(dead_zone=0.06), 0.5, 0.44),
+        (Actuation(dead_zone=0.06), -0.5, -0.44),
+        (Actuation(dead_zone=0.06, dead_zone_model="cut"), 0.5, 0.5),
+        (Actuation(saturation=1.0, dead_zone=0.06), 2.0, 0.94),
+        (Actuation(dead_zone=0.06, compensation=True), 0.01, 0.01),
+        (Actuation(dead_zone=0.06, compensation=True), -0.3, -0.3),
+        (Actuation(), 5.0, 5.0),
+    ],
+)
+def test_actuation(act: Actuation, u: float, expected: float) -> None:
+    assert act(u) == pytest.approx(expected, abs=1e-12)
+
+
+def test_mismatch_reads_K_over_s_s_plus_one_over_tau(linear_plant: Plant) -> None:
+    """q % less K and r % less tau: 6.3 (1-q) / (s (s + 17.7 / (1-r))) (DESIGN finding 3)."""
+    num, den = linear_plant.with_mismatch(30, 12).tf_coefficients()
+    assert_allclose(num, [6.3 * 0.7], rtol=1e-12)
+    assert_allclose(den, [1.0, 17.7 / 0.88, 0.0], rtol=1e-12, atol=1e-12)
+
+
+def test_mismatch_keeps_actuator() -> None:
+    p = Plant.from_tf([6.3], [1.0, 17.7, 0.0], saturation=1.0, dead_zone=0.06)
+    assert p.with_mismatch(20, 8).actuation == p.actuation
+
+
+@pytest.mark.parametrize(("q", "r"), [(-1, 0), (100, 0), (0, 100)])
+def test_mismatch_rejects_bad_percentages(linear_plant: Plant, q: float, r: float) -> None:
+    with pytest.raises(ValueError, match="^[qr]:"):
+        linear_plant.with_mismatch(q, r)
+
+
+def test_rejects_improper_and_discrete() -> None:
+    import control
+
+    with pytest.raises(ValueError, match="strictly proper"):
+        Plant.from_tf([1.0, 1.0], [1.0, 2.0])
+    with pytest.raises(ValueError, match="continuous"):
+        Plant(control.tf([1.0], [1.0, 0.5], 0.1))
