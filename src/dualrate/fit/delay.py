@@ -116,6 +116,59 @@ class ExponentialFit:
 
 
 @dataclass(frozen=True)
+class TruncatedExponentialFit:
+    """A shifted exponential truncated at ``max`` (the paper's Figure 6 law), by maximum
+    likelihood with ``eta`` = the smallest and ``max`` = the largest delay.
+
+    Attributes
+    ----------
+    eta, phi, max : float
+        Shift, scale and truncation, s.
+    ks : float
+        Kolmogorov-Smirnov distance to the data.
+    """
+
+    eta: float
+    phi: float
+    max: float
+    ks: float
+
+    def cdf(self, x: npt.ArrayLike) -> FloatArray:
+        """CDF at ``x`` (s)."""
+        z = np.clip((np.asarray(x, dtype=float) - self.eta) / self.phi, 0.0, None)
+        top = -math.expm1(-(self.max - self.eta) / self.phi)
+        return np.minimum(-np.expm1(-z) / top, 1.0)
+
+
+def fit_truncated_exponential(tau: npt.ArrayLike) -> tuple[float, float, float] | None:
+    """``(eta, phi, max)`` of a truncated shifted exponential, or ``None``.
+
+    With ``B = max - eta`` the likelihood equation is
+    ``mean - eta = phi - B / (exp(B / phi) - 1)``; its right side grows from 0 to ``B/2``,
+    so there is no solution (``None``) when the data's mean is not below the midpoint.
+
+    >>> rng = np.random.default_rng(0)
+    >>> u = rng.random(20000) * -np.expm1(-4.0)
+    >>> eta, phi, top = fit_truncated_exponential(0.04 - 0.01 * np.log1p(-u))
+    >>> round(phi, 3)
+    0.01
+    """
+    from scipy.optimize import brentq
+
+    x = _delays(tau)
+    eta, top = float(x.min()), float(x.max())
+    B, m = top - eta, float(x.mean()) - eta
+    if not 0 < m < B / 2 * (1 - 1e-9):
+        return None
+
+    def g(phi: float) -> float:
+        return phi - B / math.expm1(B / phi) - m if B / phi < 700 else phi - m
+
+    phi = float(brentq(g, m * 1e-3 + 1e-15, 1e3 * B, xtol=1e-15, rtol=1e-12))
+    return eta, phi, top
+
+
+@dataclass(frozen=True)
 class GammaFit:
     """A shifted gamma ``eta + Gamma(shape, scale)`` and its KS distance to the data.
 
@@ -164,6 +217,9 @@ class DelayFit:
         Maximum-likelihood shifted exponential (the paper's law 2.2).
     gamma : GammaFit or None
         Shifted gamma; ``None`` with fewer than 3 distinct delays.
+    truncated : TruncatedExponentialFit or None
+        Shifted exponential truncated at the largest delay; ``None`` when the data's
+        mean is not below the middle of their range.
     rule_of_thumb : ExponentialFit
         The paper's suggestion: ``eta`` = median, ``phi`` = mean - median.
     minimum, median, mean, maximum : float
@@ -182,6 +238,7 @@ class DelayFit:
     mean: float
     maximum: float
     resolution: float = 0.0
+    truncated: TruncatedExponentialFit | None = None
 
     def empirical_quantile(self, q: float, tau: npt.ArrayLike) -> float:
         """Quantile ``q`` of the data ``tau`` (inverted empirical CDF), s."""
@@ -197,6 +254,7 @@ class DelayFit:
             "n": self.n,
             "gamma": None if self.gamma is None else asdict(self.gamma),
             "rule_of_thumb": None if self.rule_of_thumb is None else asdict(self.rule_of_thumb),
+            "truncated": None if self.truncated is None else asdict(self.truncated),
             "min": self.minimum,
             "median": self.median,
             "mean": self.mean,
@@ -320,7 +378,12 @@ def fit_delay(tau: npt.ArrayLike) -> DelayFit:
     if mean > med:
         r0 = ExponentialFit(med, mean - med, 0.0)
         rot = ExponentialFit(med, mean - med, ks_distance(x, r0.cdf, h))
-    return DelayFit(len(x), expo, gamma, rot, float(x.min()), med, mean, float(x.max()), h)
+    trunc = None
+    te = fit_truncated_exponential(x)
+    if te is not None:
+        t0 = TruncatedExponentialFit(*te, 0.0)
+        trunc = TruncatedExponentialFit(*te, ks_distance(x, t0.cdf, h))
+    return DelayFit(len(x), expo, gamma, rot, float(x.min()), med, mean, float(x.max()), h, trunc)
 
 
 def _delays(tau: npt.ArrayLike) -> FloatArray:

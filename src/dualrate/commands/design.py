@@ -1,0 +1,127 @@
+"""``dualrate design``: choose N, M and H from a trace and write a scenario that simulates."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from dualrate.errors import InputError
+from dualrate.fit.design import (
+    LAWS,
+    designed_document,
+    expected_j1,
+    parse_base,
+    recommend,
+    scenario_text,
+    write_scenario,
+)
+from dualrate.scenarios import load_scenario
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "design",
+        help="recommend NT, M and H for a recorded network and write a scenario file",
+        description="Fit the trace (as fit-network does), choose N so that NT exceeds the "
+        "chosen quantile of the round trip (T fixed), M from the quantile of the loss runs "
+        "and H = M + 1, write the scenario with those keys and the fitted network changed, "
+        "and estimate the J1 to expect by a short Monte Carlo with the reference simulator.",
+    )
+    p.add_argument("--trace", required=True, help="trace CSV k,lr_lost,rl_lost,tau")
+    p.add_argument("--scenario", required=True, help="built-in name or TOML file to redesign")
+    p.add_argument(
+        "--quantile", type=float, default=0.999, help="quantile to cover (default: 0.999)"
+    )
+    p.add_argument("--out", required=True, metavar="FILE.toml", help="scenario file to write")
+    p.add_argument(
+        "--min-N", dest="min_N", type=int, default=2, help="smallest N allowed (default: 2)"
+    )
+    p.add_argument(
+        "--law", choices=LAWS, default="shifted-exponential", help="delay law of the design"
+    )
+    p.add_argument(
+        "--seeds", type=int, default=20, help="Monte Carlo realisations for J1 (default: 20)"
+    )
+    p.add_argument(
+        "--duration", type=float, default=None, help="seconds per run (default: the scenario's)"
+    )
+    p.add_argument("--no-em", action="store_true", help="skip the Baum-Welch fit")
+    p.add_argument("--json", action="store_true", help="print the design as JSON")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from dualrate.commands.fit_network import fit_trace
+
+    if not 0 < args.quantile < 1 or not math.isfinite(args.quantile):
+        raise InputError("--quantile", "quantile", "must be in (0, 1)")
+    if args.min_N < 1:
+        raise InputError("--min-N", "N", "must be a positive integer")
+    if args.seeds < 0:
+        raise InputError("--seeds", "seeds", "must be a non-negative integer")
+    if args.duration is not None and not args.duration > 0:
+        raise InputError("--duration", "duration", "must be positive")
+    sc = load_scenario(args.scenario)
+    text, file = scenario_text(args.scenario)
+    trace, fit = fit_trace(args.trace, em=not args.no_em)
+    try:
+        design = recommend(fit, trace, sc, quantile=args.quantile, min_N=args.min_N, law=args.law)
+    except ValueError as exc:
+        raise InputError(args.trace, "tau", str(exc)) from None
+    doc = designed_document(parse_base(text, file), design, args.trace)
+    header = (
+        f"Written by 'dualrate design' from the scenario {Path(file).name} and the trace "
+        f"{Path(args.trace).name} (quantile {args.quantile:g}).\n"
+        "The notes in [choices] named design_* say how each design number was chosen."
+    )
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    designed = write_scenario(out, doc, header)
+    j1: dict[str, Any] = {}
+    if args.seeds > 0:
+        est = expected_j1(designed, range(args.seeds), duration=args.duration, progress=True)
+        j1 = {k: {"median": v.median, "p5": v.p5, "p95": v.p95} for k, v in est.items()}
+        doc["choices"]["design_J1"] = (
+            f"Expected J1 over {args.seeds} network realisations (seeds 0..{args.seeds - 1}) "
+            "of this scenario, reference simulator, median [5 %, 95 %]: "
+            + "; ".join(
+                f"{k} {v['median']:.1f} [{v['p5']:.1f}, {v['p95']:.1f}] %" for k, v in j1.items()
+            )
+            + "."
+        )
+        write_scenario(out, doc, header)
+    if args.json:
+        print(json.dumps({"design": design.to_dict(), "expected_J1": j1}, indent=2))
+    else:
+        print(format_design(design, sc.config.timing.N, sc.config.M, sc.config.horizon, j1))
+        print(f"wrote {out}")
+    return 0
+
+
+def format_design(design: Any, N0: int, M0: int, H0: int, j1: dict[str, dict[str, float]]) -> str:
+    """A readable report of the design against the scenario's own numbers."""
+    lines = [
+        f"design for quantile {design.quantile:g} (T = {design.T:g} s kept)",
+        f"  round trip tau_q = {design.tau_q * 1e3:.2f} ms ({design.tau_q_source}); "
+        f"NT must exceed it: N >= {design.N_min}",
+        f"  N  = {design.N}  (NT = {design.NT:g} s; scenario had N = {N0})",
+        f"  M  = {design.M}  (lr {design.M_sources['lr']}; rl {design.M_sources['rl']}; "
+        f"scenario had M = {M0})",
+        f"  H  = {design.H}  (M + 1; scenario had H = {H0})",
+        "  delay law: " + ", ".join(f"{k} = {v}" for k, v in design.delay.items()),
+        "  losses: "
+        + ", ".join(
+            f"{k} p = {v['p']:g} (cap {v['max_consecutive']})" for k, v in design.losses.items()
+        ),
+    ]
+    if j1:
+        lines.append(
+            "  expected J1 (median [5 %, 95 %]): "
+            + "; ".join(
+                f"{k} {v['median']:.1f} [{v['p5']:.1f}, {v['p95']:.1f}] %" for k, v in j1.items()
+            )
+        )
+    return "\n".join(lines)
