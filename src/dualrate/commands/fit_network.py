@@ -58,6 +58,8 @@ def run(args: argparse.Namespace) -> int:
 
 def plot_fit(trace: Trace, fit: NetworkFit, path: str) -> None:
     """The delay histogram with the fitted densities over it."""
+    from matplotlib.patches import Rectangle
+
     from dualrate.plotting import plot_delay_histogram
 
     d = fit.delay
@@ -82,7 +84,7 @@ def plot_fit(trace: Trace, fit: NetworkFit, path: str) -> None:
             bins = (lo - h / 2 + h * np.arange(n_bins + 1)) * 1e3  # the histogram is in ms
     fig = plot_delay_histogram(trace.delays, densities=dens, bins=bins)
     ax = fig.axes[0]
-    heights = [float(getattr(patch, "get_height")()) for patch in ax.patches]  # noqa: B009
+    heights = [p.get_height() for p in ax.patches if isinstance(p, Rectangle)]
     if heights:  # keep the histogram readable next to the rule of thumb's tall spike
         ax.set_ylim(0, 1.8 * max(heights))
     ax.set_title(f"round-trip delay: {d.n} round trips")
