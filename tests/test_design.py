@@ -184,3 +184,36 @@ scalars = (
 )
 def test_toml_writer_round_trips_any_scenario_shaped_document(doc: dict) -> None:
     assert tomllib.loads(dumps(doc)) == doc
+
+
+def test_design_json_with_gilbert_elliott_monte_carlo(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    path = tmp_path / "short.csv"
+    load_scenario("paper").realise(4, n_periods=400).write_csv(path)
+    out = tmp_path / "d.toml"
+    args = ["design", "--trace", str(path), "--scenario", "paper", "--out", str(out), "--json"]
+    assert main([*args, "--seeds", "2", "--duration", "4"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert set(doc["expected_J1"]) == {"scenario", "gilbert_elliott"}
+    assert set(doc["expected_J1"]["gilbert_elliott"]) == {"dd-p", "di-p"}
+    sc = load_scenario(out)
+    assert "design_J1_gilbert_elliott" in sc.choices
+    assert sc.config.timing.N == doc["design"]["N"]
+
+
+def test_gilbert_elliott_realisation_follows_the_model() -> None:
+    from dualrate.fit.design import gilbert_elliott_realisation
+    from dualrate.fit.loss import GilbertElliott, fit_simple_gilbert
+
+    sc = load_scenario("paper")
+    ge = GilbertElliott(0.1, 0.4, 0.0, 1.0, "simple-gilbert")
+    real = gilbert_elliott_realisation(sc, (ge, ge), 3, duration=4000.0)
+    assert len(real) == 20000
+    fit = fit_simple_gilbert(real.rl_lost.astype(float))
+    np.testing.assert_allclose([fit.p, fit.r], [0.1, 0.4], rtol=0.12)  # 4 sigma at n = 20000
+    assert np.isnan(real.tau[real.rl_lost]).all()
+    ok = real.tau[~real.rl_lost]
+    assert ok.min() >= 0.04 and ok.max() <= 0.08

@@ -83,15 +83,29 @@ def run(args: argparse.Namespace) -> int:
     j1: dict[str, Any] = {}
     if args.seeds > 0:
         est = expected_j1(designed, range(args.seeds), duration=args.duration, progress=True)
-        j1 = {k: {"median": v.median, "p5": v.p5, "p95": v.p95} for k, v in est.items()}
+        j1["scenario"] = {k: {"median": v.median, "p5": v.p5, "p95": v.p95} for k, v in est.items()}
         doc["choices"]["design_J1"] = (
             f"Expected J1 over {args.seeds} network realisations (seeds 0..{args.seeds - 1}) "
             "of this scenario, reference simulator, median [5 %, 95 %]: "
-            + "; ".join(
-                f"{k} {v['median']:.1f} [{v['p5']:.1f}, {v['p95']:.1f}] %" for k, v in j1.items()
-            )
+            + _bands(j1["scenario"])
             + "."
         )
+        if fit.lr.em is not None and fit.rl.em is not None:
+            est_ge = expected_j1(
+                designed,
+                range(args.seeds),
+                duration=args.duration,
+                progress=True,
+                losses=(fit.lr.em, fit.rl.em),
+            )
+            j1_ge = {k: {"median": v.median, "p5": v.p5, "p95": v.p95} for k, v in est_ge.items()}
+            j1["gilbert_elliott"] = j1_ge
+            doc["choices"]["design_J1_gilbert_elliott"] = (
+                "The same with the losses drawn from the EM Gilbert-Elliott fits of the trace "
+                "(bursts kept, no cap) instead of the scenario's capped Bernoulli: "
+                + _bands(j1_ge)
+                + "."
+            )
         write_scenario(out, doc, header)
     if args.json:
         print(json.dumps({"design": design.to_dict(), "expected_J1": j1}, indent=2))
@@ -101,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def format_design(design: Any, N0: int, M0: int, H0: int, j1: dict[str, dict[str, float]]) -> str:
+def format_design(design: Any, N0: int, M0: int, H0: int, j1: dict[str, Any]) -> str:
     """A readable report of the design against the scenario's own numbers."""
     lines = [
         f"design for quantile {design.quantile:g} (T = {design.T:g} s kept)",
@@ -117,11 +131,16 @@ def format_design(design: Any, N0: int, M0: int, H0: int, j1: dict[str, dict[str
             f"{k} p = {v['p']:g} (cap {v['max_consecutive']})" for k, v in design.losses.items()
         ),
     ]
-    if j1:
-        lines.append(
-            "  expected J1 (median [5 %, 95 %]): "
-            + "; ".join(
-                f"{k} {v['median']:.1f} [{v['p5']:.1f}, {v['p95']:.1f}] %" for k, v in j1.items()
-            )
-        )
+    for key, label in (
+        ("scenario", "scenario's capped Bernoulli losses"),
+        ("gilbert_elliott", "Gilbert-Elliott (EM) losses"),
+    ):
+        if key in j1:
+            lines.append(f"  expected J1, {label}, median [5 %, 95 %]: {_bands(j1[key])}")
     return "\n".join(lines)
+
+
+def _bands(est: dict[str, dict[str, float]]) -> str:
+    return "; ".join(
+        f"{k} {v['median']:.1f} [{v['p5']:.1f}, {v['p95']:.1f}] %" for k, v in est.items()
+    )

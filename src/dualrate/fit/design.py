@@ -36,9 +36,10 @@ import numpy as np
 import numpy.typing as npt
 
 from dualrate.errors import InputError
-from dualrate.fit.loss import run_lengths, run_quantile
+from dualrate.fit.loss import GilbertElliott, run_lengths, run_quantile
 from dualrate.fit.network import NetworkFit
 from dualrate.fit.trace import Trace
+from dualrate.network.realisation import Realisation
 from dualrate.scenarios import Scenario, builtin_names, load_scenario
 
 LAWS = ("shifted-exponential", "shifted-gamma")
@@ -351,10 +352,13 @@ def expected_j1(
     strategies: tuple[str, ...] = ("dd-p", "di-p"),
     duration: float | None = None,
     progress: bool = False,
+    losses: tuple[GilbertElliott, GilbertElliott] | None = None,
 ) -> dict[str, J1Estimate]:
     """J1 (against DD-NP, the paper's 4.4) over network realisations, one per seed.
 
-    Uses the reference simulator on ``scenario`` as written (its network model).
+    Uses the reference simulator on ``scenario`` as written (its network model), or, with
+    ``losses = (lr, rl)``, the scenario's delay law with Gilbert-Elliott losses
+    (:func:`gilbert_elliott_realisation`).
     """
     from dualrate.simulate import simulate
     from dualrate.summary import summarise
@@ -370,7 +374,10 @@ def expected_j1(
 
         it = tqdm(seed_list, desc="expected J1", unit="seed", leave=False)
     for seed in it:
-        real = scenario.realise(seed, duration=dur)
+        if losses is None:
+            real = scenario.realise(seed, duration=dur)
+        else:
+            real = gilbert_elliott_realisation(scenario, losses, seed, duration=dur)
         results = {"nominal": nominal, "dd-np": simulate(system, "dd-np", real, duration=dur)}
         for s in strategies:
             results[s] = simulate(system, s, real, duration=dur)
@@ -388,6 +395,35 @@ def expected_j1(
             [float(x) for x in v],
         )
     return est
+
+
+def gilbert_elliott_realisation(
+    scenario: Scenario,
+    losses: tuple[GilbertElliott, GilbertElliott],
+    seed: int,
+    *,
+    duration: float | None = None,
+) -> Realisation:
+    """A realisation with Gilbert-Elliott losses on (lr, rl) and the scenario's delay law.
+
+    Independent streams for lr, rl and the delay, spawned from ``seed``; delays rounded
+    to the basic period and NaN where the control packet is lost, as
+    :meth:`NetworkModel.realise <dualrate.network.NetworkModel.realise>` does.
+
+    >>> sc = load_scenario("paper")
+    >>> ge = GilbertElliott(0.1, 0.5, 0.0, 1.0, "simple-gilbert")
+    >>> real = gilbert_elliott_realisation(sc, (ge, ge), 1, duration=20.0)
+    >>> len(real)
+    100
+    """
+    tm = scenario.config.timing
+    n = math.ceil(tm.steps(duration or scenario.duration) / tm.steps_per_period)
+    s_lr, s_rl, s_tau = np.random.SeedSequence([seed, 0x6E]).spawn(3)
+    lr = losses[0].sample(np.random.default_rng(s_lr), n)
+    rl = losses[1].sample(np.random.default_rng(s_rl), n)
+    tau = scenario.network.delay.sample(np.random.default_rng(s_tau), n)
+    tau = np.round(tau / tm.t) * tm.t
+    return Realisation(lr, rl, np.where(rl, np.nan, tau))
 
 
 def write_scenario(path: str | Path, doc: dict[str, Any], header: str = "") -> Scenario:
