@@ -49,7 +49,12 @@ def test_design_of_the_paper_network(
     sc = load_scenario(out)
     assert (sc.config.timing.N, sc.config.M, sc.config.horizon) == (2, 3, 4)
     assert sc.network.delay.upper < sc.config.timing.NT
-    assert sc.network.delay.lower == pytest.approx(0.04)
+    # the paper's law back: eta 40 ms, phi 10 ms (about 3500 round trips: 4 sigma = 7 %),
+    # truncated at 80 ms
+    law = sc.network.delay
+    assert isinstance(law, ShiftedExponential)
+    assert (law.eta, law.max) == pytest.approx((0.04, 0.08))
+    assert law.phi == pytest.approx(0.01, rel=0.07)
     base = load_scenario("paper")
     assert set(base.choices) <= set(sc.choices)  # the original notes are kept
     for key in ("design_N", "design_M", "design_H", "design_delay", "design_J1"):

@@ -152,13 +152,21 @@ def recommend(
 
     delay: dict[str, Any]
     eta = d.exponential.eta
+    phi_src = ""
     if law == "shifted-gamma":
         assert d.gamma is not None
         g = d.gamma
         delay = {"law": "shifted-gamma", "eta": g.eta, "shape": g.shape, "scale": g.scale}
         top = max(top, g.eta + t)
     elif d.exponential.phi > 0:
-        delay = {"law": "shifted-exponential", "eta": eta, "phi": d.exponential.phi}
+        phi = d.exponential.phi
+        if d.truncated is not None and top == d.maximum:
+            # The law is truncated at the largest delay: the truncated fit is its MLE.
+            phi = d.truncated.phi
+            phi_src = f"the truncated-exponential ML phi (KS {d.truncated.ks:.3g})"
+        else:
+            phi_src = f"the ML phi = mean - eta (KS {d.exponential.ks:.3g})"
+        delay = {"law": "shifted-exponential", "eta": eta, "phi": phi}
         top = max(top, eta + t)
     else:
         delay = {"law": "constant", "value": eta}
@@ -208,7 +216,11 @@ def recommend(
             f"(KS {_ks(fit, law):.3g}; eta = min {d.minimum * 1e3:.2f} ms, mean "
             f"{d.mean * 1e3:.2f} ms, max {d.maximum * 1e3:.2f} ms), truncated at "
             f"{upper * 1e3:.2f} ms = min(max(tau_q, largest delay), NT - t) since the "
-            "loader needs max < NT."
+            "loader needs max < NT" + (f"; phi is {phi_src}" if phi_src else "") + "."
+        ),
+        "design_supersedes": (
+            "The design_* notes supersede any earlier note of this file on N, M, H, "
+            "the delay law and the losses."
         ),
         "design_losses": (
             f"Bernoulli per link, capped at the longest run seen (lr {fit.lr.max_consecutive}, "
