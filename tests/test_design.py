@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from dualrate.cli import main
 from dualrate.fit.design import (
+    capped_loss_rate,
     designed_document,
     expected_j1,
     parse_base,
@@ -98,6 +99,12 @@ def test_long_delays_raise_n_and_truncate_below_nt(tmp_path: Path) -> None:
     assert design.NT > design.tau_q > design.NT - 0.1
     assert design.delay["max"] < design.NT
     assert design.late_fraction == pytest.approx(np.mean(tr.delays >= design.NT))
+    # the late round trips of delivered packets become rl losses (before the cap correction)
+    late = np.sum((tr.rl_lost == 0) & (tr.tau >= design.NT))
+    assert late > 0
+    rate = fit.rl.p + late / len(tr)
+    cap = design.losses["rl"]["max_consecutive"]
+    assert capped_loss_rate(design.losses["rl"]["p"], cap) == pytest.approx(rate, rel=1e-5)
     text, file = scenario_text("paper")
     doc = designed_document(parse_base(text, file), design, "long.csv")
     sc2 = write_scenario(tmp_path / "long.toml", doc)

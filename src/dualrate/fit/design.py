@@ -14,7 +14,7 @@ The rules (each one is written into the scenario's ``[choices]``):
   losses has no estimate (DESIGN.md finding 1); one more action removes it.
 * **network**: the fitted delay law, truncated at ``min(max(tau_q, largest delay),
   NT - t)`` (the loader needs ``max < NT``); round trips that took ``NT`` or longer would
-  arrive too late, so their fraction is added to the rl loss rate. Bernoulli losses per
+  arrive too late, so those counted as arrived are added to the rl losses. Bernoulli losses per
   link with the fitted rate, capped at the longest run seen.
   ``p`` is chosen so that the capped process loses at the measured rate
   (:func:`capped_bernoulli_p`); the cap alone would lower it.
@@ -179,7 +179,11 @@ def recommend(
     if upper >= NT:
         raise ValueError(f"tau: the delays cannot be kept below NT = {NT:g} s")
 
-    p_rl_measured = min(fit.rl.p + late * (1 - fit.rl.p), 0.999)
+    # periods whose control packet counted as arrived but whose round trip reached NT:
+    # at the actuator those are losses too
+    rl = trace.rl_lost
+    late_arrived = int(np.sum((rl == 0.0) & np.isfinite(trace.tau) & (trace.tau >= NT)))
+    p_rl_measured = min(fit.rl.p + late_arrived / max(fit.rl.n_known, 1), 0.999)
     losses = {
         "lr": {
             "p": _round(capped_bernoulli_p(fit.lr.p, fit.lr.max_consecutive)),
@@ -226,7 +230,11 @@ def recommend(
             f"Bernoulli per link, capped at the longest run seen (lr {fit.lr.max_consecutive}, "
             f"rl {fit.rl.max_consecutive}), p chosen so that the capped process has the "
             f"measured loss rate (lr {fit.lr.p:.4g}, rl {fit.rl.p:.4g}"
-            + (f" plus the late fraction {late:.3g}" if late > 0 else "")
+            + (
+                f" plus {late_arrived} periods counted as arrived whose round trip reached NT"
+                if late_arrived
+                else ""
+            )
             + "). Simple-Gilbert burstiness 1-p-r: lr "
             f"{fit.lr.simple.burstiness:.3g}, rl {fit.rl.simple.burstiness:.3g} (0 for "
             "Bernoulli); the scenario format has Bernoulli losses only."
