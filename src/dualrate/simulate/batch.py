@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
+from threadpoolctl import threadpool_limits
 
 from dualrate.config import ControllerConfig
 from dualrate.network.loss.bernoulli import Bernoulli
@@ -138,7 +139,7 @@ def realise_batch(
     rl = np.empty((R, n_periods), dtype=bool)
     tau = np.empty((R, n_periods))
     raw: dict[str, BoolArray] = {}
-    for name, model in (("lr", network.lr), ("rl", network.rl)):
+    for name in ("lr", "rl"):
         raw[name] = np.empty((R, n_periods), dtype=bool)
     for i, seed in enumerate(seeds):
         s_lr, s_rl, s_tau = np.random.SeedSequence(int(seed)).spawn(3)
@@ -261,7 +262,10 @@ class _BatchPredictor:
         refs: FloatArray,
         u_held: FloatArray,
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-        """``(u_pi, y, x, u_held)`` estimated for periods k+1..k+H: shapes (R,H), (R,H), (R,H,nx), (R,H)."""
+        """``(u_pi, y, x, u_held)`` estimated for periods k+1..k+H.
+
+        Shapes ``(R, H)``, ``(R, H)``, ``(R, H, nx)`` and ``(R, H)``.
+        """
         R, nx = x.shape
         H = self.H
         out_u = np.empty((R, H))
@@ -455,7 +459,7 @@ class _Lane:
         self.has_cur |= apply
         if self.kind == "dd":
             now = now0 + n_pkt * eng.tm.t
-            K, d = _pd_gains(eng.config, now - now0, (self.R,))
+            K, d = _pd_gains(eng.config, np.asarray(now - now0, dtype=np.float64), (self.R,))
             self.pd_K = np.where(apply, K, self.pd_K)
             self.pd_d = np.where(apply, d, self.pd_d)
         slot = np.minimum(n_pkt // eng.tm.L, eng.tm.N - 1)
@@ -749,10 +753,12 @@ def simulate_batch(
         raise ValueError("chunk: must be positive")
     engine = BatchEngine(system, duration)
     out = BatchResult()
-    for sl in _chunks(len(realisation), chunk):
-        out.extend(engine.run(strategies, realisation.select(sl), keep_y=keep_y))
-        if progress is not None:
-            progress(sl.stop - sl.start)
+    # One core per engine: the products are small, and BLAS threads only contend.
+    with threadpool_limits(limits=1, user_api="blas"):
+        for sl in _chunks(len(realisation), chunk):
+            out.extend(engine.run(strategies, realisation.select(sl), keep_y=keep_y))
+            if progress is not None:
+                progress(sl.stop - sl.start)
     return out
 
 

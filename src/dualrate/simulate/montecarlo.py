@@ -1,0 +1,131 @@
+"""Monte Carlo over network realisations with the batch engine: per-run indexes and statistics.
+
+Run ``i`` sees the realisation ``network.realise(n_periods, seed + i, t)``, the one
+``dualrate simulate --seed <seed + i>`` replays, so any run can be looked at alone. Each
+run simulates nominal and DD-NP besides the asked strategies, so that E, O (against
+nominal) and J1, J2 (against DD-NP) are defined per run.
+
+Examples
+--------
+>>> from dualrate.scenarios import load_scenario
+>>> sc = load_scenario("paper")
+>>> out = run_montecarlo(sc.system(), sc.network, ["di-p"], runs=4, duration=2.0, seed=1)
+>>> sorted(out)
+['dd-np', 'di-p', 'nominal', 'runs']
+>>> sorted(out["di-p"])
+['E', 'J1', 'J2', 'O']
+"""
+
+from __future__ import annotations
+
+import math
+import resource
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from dualrate.network.model import NetworkModel
+from dualrate.simulate.batch import BatchResult, realise_batch, simulate_batch
+from dualrate.simulate.reference import System
+
+STATS = ("p5", "p25", "p50", "p75", "p95", "mean")
+METRICS = ("J1", "J2", "E", "O")
+
+
+def describe(values: np.ndarray) -> dict[str, float | None]:
+    """Percentiles 5, 25, 50, 75, 95 and the mean, ignoring NaN (``None`` if all are NaN)."""
+    v = np.asarray(values, dtype=float)
+    v = v[~np.isnan(v)]
+    if v.size == 0:
+        return dict.fromkeys(STATS)
+    q = np.percentile(v, [5, 25, 50, 75, 95])
+    out: dict[str, float | None] = {s: float(x) for s, x in zip(STATS[:5], q, strict=True)}
+    out["mean"] = float(v.mean())
+    return out
+
+
+def peak_rss_mb() -> float:
+    """Peak resident memory of this process, MB."""
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return rss / (1024 * 1024) if sys.platform == "darwin" else rss / 1024
+
+
+def simulate_runs(
+    system: System,
+    network: NetworkModel,
+    strategies: Sequence[str],
+    *,
+    runs: int,
+    duration: float,
+    seed: int,
+    chunk: int = 1000,
+    progress: Callable[[int], None] | None = None,
+) -> BatchResult:
+    """Per-run indexes of ``runs`` realisations, drawn and simulated ``chunk`` at a time."""
+    if runs < 1:
+        raise ValueError("runs: must be positive")
+    tm = system.config.timing
+    n_periods = math.ceil(tm.steps(duration) / tm.steps_per_period)
+    out = BatchResult()
+    for lo in range(0, runs, chunk):
+        seeds = list(range(seed + lo, seed + min(runs, lo + chunk)))
+        real = realise_batch(network, n_periods, seeds, tm.t)
+        out.extend(simulate_batch(system, strategies, real, duration=duration, chunk=chunk))
+        if progress is not None:
+            progress(len(seeds))
+    return out
+
+
+def summarise_runs(res: BatchResult, runs: int) -> dict[str, Any]:
+    """``{"runs": N, strategy: {J1|J2|E|O: {p5, p25, p50, p75, p95, mean}}}``."""
+    out: dict[str, Any] = {"runs": runs}
+    for name in res.E:
+        out[name] = {m: describe(getattr(res, m)[name]) for m in METRICS}
+    return out
+
+
+def run_montecarlo(
+    system: System,
+    network: NetworkModel,
+    strategies: Sequence[str],
+    *,
+    runs: int,
+    duration: float,
+    seed: int,
+    chunk: int = 1000,
+    progress: Callable[[int], None] | None = None,
+) -> dict[str, Any]:
+    """Statistics of the indexes over ``runs`` realisations (see :func:`summarise_runs`)."""
+    res = simulate_runs(
+        system,
+        network,
+        strategies,
+        runs=runs,
+        duration=duration,
+        seed=seed,
+        chunk=chunk,
+        progress=progress,
+    )
+    return summarise_runs(res, runs)
+
+
+def timed_montecarlo(
+    system: System,
+    network: NetworkModel,
+    strategies: Sequence[str],
+    **kwargs: Any,
+) -> tuple[dict[str, Any], dict[str, float]]:
+    """:func:`run_montecarlo` and its performance: wall time, basic steps per second, RSS."""
+    t0 = time.perf_counter()
+    res = simulate_runs(system, network, strategies, **kwargs)
+    wall = time.perf_counter() - t0
+    perf = {
+        "wall_s": wall,
+        "basic_steps": float(res.steps),
+        "basic_steps_per_s": res.steps / wall if wall > 0 else math.inf,
+        "peak_rss_mb": peak_rss_mb(),
+    }
+    return summarise_runs(res, kwargs["runs"]), perf
