@@ -1,0 +1,232 @@
+"""``dualrate sweep``: a Monte Carlo per grid point, on local processes or Dask distributed."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import time
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Any
+
+from dualrate.errors import InputError
+from dualrate.scenarios import load_scenario
+from dualrate.simulate.montecarlo import METRICS, STATS
+from dualrate.simulate.sweep import PARAMETERS, apply_point, grid_points, parse_grid, run_point
+from dualrate.strategies import STRATEGIES
+
+Row = dict[str, Any]
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="Monte Carlo over a parameter grid (local processes or Dask); CSV + heat map",
+        description="Run `montecarlo` at every point of a grid and write DIR/sweep.csv (one "
+        "row per grid point, columns <param>..., runs, <strategy>.<index>.<stat>) and "
+        "DIR/sweep.png (heat map over the first two parameters). Grid: NAME=a:b:n "
+        "(n values from a to b), NAME=a..b (integers), NAME=a;b;c (a list). Parameters: "
+        + ", ".join(f"{k} ({v})" for k, v in PARAMETERS.items()),
+    )
+    p.add_argument("--scenario", default="paper", help="built-in name or TOML file")
+    p.add_argument("--grid", required=True, help='e.g. "p=0.1:0.5:5,M=1..5"')
+    p.add_argument("--strategy", default="all", choices=[*STRATEGIES, "all"], help="default: all")
+    p.add_argument("--runs", type=int, default=200, help="realisations per point (default 200)")
+    p.add_argument("--duration", type=float, default=None, help="s (default: the scenario's)")
+    p.add_argument("--seed", type=int, default=None, help="first seed (default: the scenario's)")
+    p.add_argument("--workers", type=int, default=None, help="local processes (default: cores)")
+    p.add_argument(
+        "--dask",
+        default=None,
+        metavar="ADDRESS",
+        help="run on Dask distributed: a scheduler address, or 'local' for a LocalCluster",
+    )
+    p.add_argument("--metric", default="J1.p50", help="figure: <index>.<stat> (default: J1.p50)")
+    p.add_argument(
+        "--format", default="csv", choices=["csv", "parquet"], help="table format (default csv)"
+    )
+    p.add_argument("--out", default="out/sweep", help="output folder")
+    p.set_defaults(func=run)
+
+
+def _local(
+    tasks: list[tuple[Any, ...]], workers: int, done: Callable[[], None]
+) -> Iterator[tuple[int, Row]]:
+    if workers <= 1:
+        for i, t in enumerate(tasks):
+            yield i, run_point(*t)
+            done()
+        return
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        futs = {pool.submit(run_point, *t): i for i, t in enumerate(tasks)}
+        for f in as_completed(futs):
+            yield futs[f], f.result()
+            done()
+
+
+def _dask(
+    tasks: list[tuple[Any, ...]], address: str, workers: int, done: Callable[[], None]
+) -> Iterator[tuple[int, Row]]:
+    try:
+        from dask.distributed import Client, LocalCluster
+        from dask.distributed import as_completed as dask_completed
+    except ImportError:
+        raise InputError(
+            "--dask", "dask", "needs the optional extra: pip install 'dualrate[dask]'"
+        ) from None
+    cluster = None
+    if address == "local":
+        cluster = LocalCluster(
+            n_workers=workers,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+        )
+        client = Client(cluster)
+    else:
+        client = Client(address)
+    try:
+        futs = [client.submit(run_point, *t, pure=False) for t in tasks]
+        index = {f.key: i for i, f in enumerate(futs)}
+        for f in dask_completed(futs):
+            yield index[f.key], f.result()
+            done()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    sc = load_scenario(args.scenario)
+    grid = parse_grid(args.grid)
+    points = grid_points(grid)
+    if args.runs < 1:
+        raise InputError("--runs", "runs", "must be a positive integer")
+    if args.duration is not None and not args.duration > 0:
+        raise InputError("--duration", "duration", "must be positive")
+    index, _, stat = args.metric.partition(".")
+    if index not in METRICS or stat not in STATS:
+        raise InputError(
+            "--metric", "metric", f"expected <{'|'.join(METRICS)}>.<{'|'.join(STATS)}>"
+        )
+    for pt in points:  # fail fast on a bad value, before any worker starts
+        apply_point(sc, pt)
+    names = list(STRATEGIES) if args.strategy == "all" else [args.strategy]
+    workers = args.workers
+    if workers is None:
+        import os
+
+        workers = min(len(points), os.cpu_count() or 1)
+    if workers < 1:
+        raise InputError("--workers", "workers", "must be a positive integer")
+    tasks = [(args.scenario, pt, names, args.runs, args.duration, args.seed) for pt in points]
+    rows: list[Row | None] = [None] * len(points)
+    t0 = time.perf_counter()
+    with tqdm(total=len(points), desc="sweep", unit="point") as bar:
+
+        def done() -> None:
+            bar.update(1)
+
+        it = _dask(tasks, args.dask, workers, done) if args.dask else _local(tasks, workers, done)
+        for i, row in it:
+            rows[i] = row
+    wall = time.perf_counter() - t0
+    table = [r for r in rows if r is not None]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = write_table(table, out, args.format)
+    plot_sweep(table, list(grid), names, args.metric, out / "sweep.png", title=sc.name)
+    backend = f"dask {args.dask}" if args.dask else f"{workers} local process(es)"
+    print(f"{len(table)} points x {args.runs} runs in {wall:.1f} s on {backend}")
+    print(f"wrote {path} and {out}/sweep.png")
+    return 0
+
+
+def write_table(rows: list[Row], out: Path, fmt: str) -> Path:
+    """Write the rows as ``sweep.csv`` (or ``sweep.parquet``, which needs pandas + pyarrow)."""
+    cols = list(rows[0]) if rows else []
+    if fmt == "parquet":
+        try:
+            import pandas as pd
+
+            path = out / "sweep.parquet"
+            pd.DataFrame(rows, columns=cols).to_parquet(path)
+            return path
+        except ImportError:
+            raise InputError("--format", "format", "parquet needs pandas and pyarrow") from None
+    path = out / "sweep.csv"
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for r in rows:
+            w.writerow(["" if r[c] is None else r[c] for c in cols])
+    return path
+
+
+def plot_sweep(
+    rows: list[Row], params: list[str], strategies: list[str], metric: str, path: Path, title: str
+) -> Any:
+    """Heat map of ``metric`` over the first two parameters, one panel per strategy.
+
+    With one parameter the panels are curves; further parameters are averaged over.
+    Returns the figure.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    shown = [s for s in strategies if s != "nominal"]
+    if metric.startswith("J") and len(shown) > 1:
+        shown = [s for s in shown if s != "dd-np"]  # J of DD-NP is 0 by definition
+    fig, axes = plt.subplots(1, len(shown), figsize=(4.2 * len(shown), 3.6), squeeze=False)
+    px = params[0]
+    xs = sorted({r[px] for r in rows})
+    py = params[1] if len(params) > 1 else None
+    ys = sorted({r[py] for r in rows}) if py else []
+    for ax, s in zip(axes[0], shown, strict=True):
+        col = f"{s}.{metric}"
+
+        def value(sel: list[Row], col: str = col) -> float:
+            v = [float(r[col]) for r in sel if r.get(col) is not None]
+            return float(np.mean(v)) if v else math.nan
+
+        if py is None:
+            ax.plot(xs, [value([r for r in rows if r[px] == x]) for x in xs], marker="o")
+            ax.set_xlabel(px)
+            ax.set_ylabel(metric)
+        else:
+            Z = np.array(
+                [[value([r for r in rows if r[px] == x and r[py] == y]) for x in xs] for y in ys]
+            )
+            im = ax.imshow(Z, origin="lower", aspect="auto", cmap="viridis")
+            ax.set_xticks(range(len(xs)), [f"{x:g}" for x in xs])
+            ax.set_yticks(range(len(ys)), [f"{y:g}" for y in ys])
+            ax.set_xlabel(px)
+            ax.set_ylabel(py)
+            for iy in range(len(ys)):
+                for ix in range(len(xs)):
+                    if not math.isnan(Z[iy, ix]):
+                        ax.text(
+                            ix,
+                            iy,
+                            f"{Z[iy, ix]:.3g}",
+                            ha="center",
+                            va="center",
+                            fontsize=7,
+                            color="w",
+                        )
+            fig.colorbar(im, ax=ax, label=metric)
+        ax.set_title(s)
+    fig.suptitle(f"{title}: {metric}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return fig
