@@ -31,7 +31,9 @@ def register(sub: Any) -> None:
     p.add_argument("--horizon", type=int, default=None, help="packet horizon H (default: M)")
     p.add_argument("--q", type=float, default=None, help="mismatch: %% decrement of K")
     p.add_argument("--r", type=float, default=None, help="mismatch: %% decrement of tau")
-    p.add_argument("--chunk", type=int, default=1000, help="runs simulated together")
+    p.add_argument(
+        "--chunk", type=int, default=10000, help="runs simulated together (default 10000)"
+    )
     p.add_argument("--out", default="out/montecarlo", help="output folder")
     p.set_defaults(func=run)
 

@@ -327,7 +327,8 @@ class _Lane:
         self.u_prev = np.zeros(R)
         self.u_cur = np.zeros(R)
         self.has_cur = np.zeros(R, dtype=bool)
-        self.pd_K, self.pd_d = _pd_gains(cfg, None, (R,))
+        self.pd_default = _pd_gains(cfg, None, (R,))
+        self.pd_K, self.pd_d = self.pd_default
         self.arrived = np.zeros(R, dtype=bool)
         self.fb_from = np.zeros(R)
         self.fb_at = np.zeros(R)
@@ -341,6 +342,8 @@ class _Lane:
         self.timeout_gains = _pd_gains(cfg, cfg.wait_dd, (R,)) if self.kind == "dd" else None
         # state of the plant and metrics
         self.x = np.zeros((R, nx))
+        self.B_fixed = np.zeros((0, engine.LN))
+        self.gam_fixed = np.zeros((0, nx))
         self.E = np.zeros(R)
         self.ymax = np.full(R, -np.inf)
         self.ymin = np.full(R, np.inf)
@@ -419,7 +422,7 @@ class _Lane:
     def begin(self, k: int, now: float) -> None:
         self.u_prev = np.where(self.has_cur, self.u_cur, self.u_prev)
         self.arrived[:] = False
-        self.pd_K, self.pd_d = _pd_gains(self.engine.config, None, (self.R,))
+        self.pd_K, self.pd_d = self.pd_default
         self.has_cur[:] = False
         if self.kind == "dd":
             # Primed, so a stored packet always exists: the previous action is held.
@@ -575,6 +578,16 @@ def _relative_index(value: FloatArray, worst: FloatArray) -> FloatArray:
     return np.where(worst == 0, np.nan, out)
 
 
+@dataclass(frozen=True)
+class _Design:
+    """One lane's outputs of a period, transposed: ``(X @ B).T = BT @ XT``, plus
+    ``dP * Tab[rows]`` on a window of samples."""
+
+    XT: FloatArray
+    BT: FloatArray
+    window: tuple[int, int, IntArray, FloatArray] | None
+
+
 class BatchEngine:
     """Precomputed matrices of one :class:`System` for batch runs.
 
@@ -607,44 +620,49 @@ class BatchEngine:
         CG = seg.CG
         idx = np.arange(LN)[None, :] - np.arange(LN + 1)[:, None]
         self.Tab = np.where(idx >= 0, CG[np.clip(idx, 0, LN)], 0.0)
+        self.TabT = np.ascontiguousarray(self.Tab.T)
         self.actuate = _actuator_fn(plant)
         self.alpha = system.config.pi.alpha
+        self._tails: dict[int, FloatArray] = {}
         H = system.config.horizon
         NT = tm.NT
         self.refs = np.array(
             [float(system.reference(k * NT)) for k in range(-1, self.n_periods + H + 1)]
         )
 
-    def _outputs(self, lane: _Lane, dW: FloatArray, dP: FloatArray, n_pkt: IntArray) -> FloatArray:
-        """Outputs of the period for every run (R, L N); advances ``lane.x``."""
+    def _design(self, lane: _Lane, dW: FloatArray, dP: FloatArray, n_pkt: IntArray) -> _Design:
+        """The period's outputs as ``X @ B`` (+ a windowed gather); advances ``lane.x``."""
         LN = self.LN
-        pos = lane.positions
-        X = np.concatenate([lane.x, dW], axis=1)
-        B = np.concatenate([self.CA.T, self.Tab[pos]], axis=0)
         got = n_pkt < LN
+        B = lane.B_fixed
+        parts = [lane.x, dW]
+        window: tuple[int, int, IntArray, FloatArray] | None = None
         if got.any():
             n_lo = int(n_pkt[got].min())
             n_hi = int(n_pkt[got].max()) + 1
-            # Columns from n_hi on: the packet's input change acts through the state at n_hi.
+            # Columns from n_hi on: the packet's input change acts through the state at n_hi,
+            # C Gam[l - n] = C A^(l - n_hi) Gam[n_hi - n] + C Gam[l - n_hi].
             if n_hi < LN:
-                g = self.Gam[np.clip(n_hi - n_pkt, 0, LN)] * dP[:, None]
-                X = np.concatenate([X, g, dP[:, None]], axis=1)
-                tail = np.zeros((self.nx + 1, LN))
-                tail[: self.nx, n_hi:] = self.CA[: LN - n_hi].T
-                tail[self.nx, n_hi:] = self.Tab[0, : LN - n_hi]
-                B = np.concatenate([B, tail], axis=0)
-            Y = X @ B
+                parts += [self.Gam[np.clip(n_hi - n_pkt, 0, LN)] * dP[:, None], dP[:, None]]
+                B = np.concatenate([B, self._tail(n_hi)], axis=0)
             # Columns n_lo .. n_hi - 1, where arrival instants differ: a gather.
-            rows = np.where(got, n_pkt, LN)
-            Y[:, n_lo:n_hi] += self.Tab[rows, n_lo:n_hi] * dP[:, None]
-        else:
-            Y = X @ B
-        gam = self.Gam[LN - pos]  # (nf, nx)
-        xn = lane.x @ self.ApowT + dW @ gam
-        if got.any():
+            window = (n_lo, n_hi, np.where(got, n_pkt, LN), dP)
+        XT = np.ascontiguousarray(np.concatenate(parts, axis=1).T)
+        xn = lane.x @ self.ApowT + dW @ lane.gam_fixed
+        if window is not None:
             xn += self.Gam[LN - np.minimum(n_pkt, LN)] * dP[:, None]
         lane.x = xn
-        return Y
+        return _Design(XT, np.ascontiguousarray(B.T), window)
+
+    def _tail(self, n_hi: int) -> FloatArray:
+        tail = self._tails.get(n_hi)
+        if tail is None:
+            LN, nx = self.LN, self.nx
+            tail = np.zeros((nx + 1, LN))
+            tail[:nx, n_hi:] = self.CA[: LN - n_hi].T
+            tail[nx, n_hi:] = self.Tab[0, : LN - n_hi]
+            self._tails[n_hi] = tail
+        return tail
 
     def run(
         self,
@@ -652,11 +670,14 @@ class BatchEngine:
         realisation: BatchRealisation,
         *,
         keep_y: bool = False,
+        block: int = 512,
     ) -> BatchResult:
         """Simulate ``strategies`` on every run of ``realisation`` (all in one batch).
 
         Nominal and DD-NP are always simulated too, since E and O are taken against
-        nominal and J1 and J2 against DD-NP of the same run.
+        nominal and J1 and J2 against DD-NP of the same run. The controller logic runs on
+        all runs at once; the output samples are produced and reduced ``block`` runs at a
+        time, so that they stay in cache.
         """
         for s in strategies:
             get(s)
@@ -670,6 +691,8 @@ class BatchEngine:
         lanes = [_Lane(self, n, R) for n in names]
         for lane in lanes:
             lane.prime()
+            lane.B_fixed = np.concatenate([self.CA.T, self.Tab[lane.positions]], axis=0)
+            lane.gam_fixed = self.Gam[self.LN - lane.positions]
         LN = self.LN
         ys = {n: np.empty((R, self.n_steps)) for n in names} if keep_y else {}
         no_loss = np.zeros(R, dtype=bool)
@@ -678,10 +701,12 @@ class BatchEngine:
             n_tau_all = np.where(
                 np.isnan(realisation.tau), LN, np.rint(realisation.tau / self.tm.t)
             ).astype(np.int64)
+        blocks = [slice(a, min(R, a + block)) for a in range(0, R, block)]
+        bufs: dict[int, tuple[FloatArray, FloatArray, FloatArray]] = {}
         for k in range(self.n_periods):
             lo = k * LN
             width = min(LN, self.n_steps - lo)
-            y_nom: FloatArray | None = None
+            designs = []
             for lane in lanes:
                 if lane.networked:
                     lr, rl, nt = (
@@ -692,19 +717,29 @@ class BatchEngine:
                 else:
                     lr, rl, nt = no_loss, no_loss, zero_tau
                 dW, dP, n_pkt = lane.period(k, lr, rl, nt)
-                Y = self._outputs(lane, dW, dP, n_pkt)
-                if width < LN:
-                    Y = Y[:, :width]
-                if keep_y:
-                    ys[lane.name][:, lo : lo + width] = Y
-                np.maximum(lane.ymax, Y.max(axis=1), out=lane.ymax)
-                np.minimum(lane.ymin, Y.min(axis=1), out=lane.ymin)
-                if y_nom is None:
-                    y_nom = Y
-                else:
-                    D = np.subtract(Y, y_nom)
-                    np.abs(D, out=D)
-                    lane.E += D.sum(axis=1)
+                designs.append(self._design(lane, dW, dP, n_pkt))
+            for sl in blocks:
+                nb = sl.stop - sl.start
+                if nb not in bufs:
+                    bufs[nb] = (np.empty((LN, nb)), np.empty((LN, nb)), np.empty((LN, nb)))
+                y_nom, y_s, diff = bufs[nb]
+                for i, (lane, des) in enumerate(zip(lanes, designs, strict=True)):
+                    # Samples are rows, runs are columns: the reductions run along rows.
+                    Y = np.matmul(des.BT, des.XT[:, sl], out=y_nom if i == 0 else y_s)
+                    if des.window is not None:
+                        n_lo, n_hi, rows, dP = des.window
+                        Y[n_lo:n_hi] += np.take(self.TabT[n_lo:n_hi], rows[sl], axis=1) * dP[sl]
+                    if width < LN:
+                        Y = Y[:width]
+                    if keep_y:
+                        ys[lane.name][sl, lo : lo + width] = Y.T
+                    mx, mn = lane.ymax[sl], lane.ymin[sl]
+                    np.maximum(mx, Y.max(axis=0), out=mx)
+                    np.minimum(mn, Y.min(axis=0), out=mn)
+                    if i > 0:
+                        D = np.subtract(Y, y_nom[:width], out=diff[:width])
+                        np.abs(D, out=D)
+                        lane.E[sl] += D.sum(axis=0)
         res = BatchResult(steps=R * self.n_steps * len(names), y=ys)
         nom = lanes[0]
         for lane in lanes:
@@ -726,7 +761,7 @@ def simulate_batch(
     realisation: BatchRealisation,
     *,
     duration: float,
-    chunk: int = 2000,
+    chunk: int = 10000,
     keep_y: bool = False,
     progress: Callable[[int], None] | None = None,
 ) -> BatchResult:

@@ -7,7 +7,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
-from scipy import stats
 
 from dualrate.network.delay.base import DelayLaw
 
@@ -49,6 +48,8 @@ class ShiftedGamma(DelayLaw):
             raise ValueError("max: must exceed eta")
 
     def sample(self, rng: np.random.Generator, n: int) -> npt.NDArray[np.float64]:
+        from scipy import stats  # imported here: scipy.stats takes ~1 s to import
+
         dist = stats.gamma(self.shape, scale=self.scale)
         top = float(dist.cdf(self.max - self.eta)) if math.isfinite(self.max) else 1.0
         u = rng.random(n) * top

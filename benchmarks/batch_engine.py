@@ -1,0 +1,117 @@
+"""Batch engine against python-control's ``forced_response``: basic steps per second.
+
+Measured in the same run:
+
+1. ``control.forced_response`` on a bare discrete LTI loop of 40,000 steps (the crane
+   axis ZOH-discretised at the basic period t = 1 ms, closed by the fast PD gain, driven
+   by the paper's reference): ``40,000 / time``, best of a few repetitions.
+2. ``dualrate montecarlo --strategy di-p --runs R --duration 40`` as a subprocess, whole
+   process included (interpreter start, imports, realisations, JSON): its wall time, its
+   peak resident memory, and its basic steps per second, counted two ways: every
+   simulated basic period (DI-P plus the nominal and DD-NP runs each run needs for J1
+   and J2) and DI-P's periods alone.
+3. The engine in this process, without start-up costs, for the same runs.
+
+Run ``python benchmarks/batch_engine.py [--runs 10000]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import control
+import numpy as np
+
+
+def forced_response_rate(n_steps: int = 40_000, repeat: int = 3) -> float:
+    """Basic steps per second of ``control.forced_response`` on a 40,000-step LTI loop."""
+    from dualrate.scenarios import load_scenario
+
+    sc = load_scenario("paper")
+    t = sc.config.timing.t
+    plant = control.c2d(sc.model.ss, t, method="zoh")
+    loop = control.feedback(sc.config.Kp * plant, 1)
+    T = np.arange(n_steps) * t
+    U = np.array([sc.reference(float(v)) for v in T])
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        control.forced_response(loop, T, U)
+        best = min(best, time.perf_counter() - t0)
+    return n_steps / best
+
+
+def cli_run(runs: int, duration: float) -> dict[str, float]:
+    """``dualrate montecarlo`` as a subprocess: wall time, peak RSS and its own figures."""
+    with tempfile.TemporaryDirectory() as out:
+        cmd = [
+            sys.executable,
+            "-m",
+            "dualrate.cli",
+            "montecarlo",
+            "--strategy",
+            "di-p",
+            "--runs",
+            str(runs),
+            "--duration",
+            str(duration),
+            "--out",
+            out,
+        ]
+        before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+        t0 = time.perf_counter()
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        wall = time.perf_counter() - t0
+        rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+        doc = json.loads((Path(out) / "montecarlo.json").read_text())
+    return {
+        "wall_s": wall,
+        "peak_rss_mb": max(rss, before) / 1024,
+        "steps": doc["meta"]["basic_steps"],
+        "engine_wall_s": doc["meta"]["wall_s"],
+        "di-p_J1_p50": doc["di-p"]["J1"]["p50"],
+    }
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=10_000)
+    ap.add_argument("--duration", type=float, default=40.0)
+    args = ap.parse_args()
+    from dualrate.scenarios import load_scenario
+
+    sc = load_scenario("paper")
+    steps_per_run = sc.config.timing.steps(args.duration)
+    fr = forced_response_rate()
+    print(f"forced_response, 40,000-step LTI loop: {fr:.3g} steps/s")
+    res = cli_run(args.runs, args.duration)
+    dip_steps = args.runs * steps_per_run
+    all_rate = res["steps"] / res["wall_s"]
+    dip_rate = dip_steps / res["wall_s"]
+    print(
+        f"dualrate montecarlo --strategy di-p --runs {args.runs} --duration {args.duration:g} "
+        f"(whole process): {res['wall_s']:.2f} s, peak RSS {res['peak_rss_mb']:.0f} MB, "
+        f"DI-P median J1 {res['di-p_J1_p50']:.2f}"
+    )
+    print(
+        f"  all simulated steps (nominal + DD-NP + DI-P): {all_rate:.3g} steps/s "
+        f"= {all_rate / fr:.0f} x forced_response"
+    )
+    print(f"  DI-P steps only: {dip_rate:.3g} steps/s = {dip_rate / fr:.0f} x forced_response")
+    eng = res["steps"] / res["engine_wall_s"]
+    print(
+        f"  engine alone (no start-up, realisations included): {res['engine_wall_s']:.2f} s, "
+        f"{eng:.3g} steps/s = {eng / fr:.0f} x forced_response"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
