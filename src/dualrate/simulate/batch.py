@@ -51,7 +51,7 @@ BoolArray = npt.NDArray[np.bool_]
 IntArray = npt.NDArray[np.int64]
 
 # Actuator sources, as small integers (the names of dualrate.nodes.Source).
-ACTUAL, PREDICTED, HELD, FALLBACK = 0, 1, 2, 3
+ACTUAL, PREDICTED, HELD, FALLBACK = (np.int8(v) for v in range(4))
 SOURCE_NAMES = ("actual", "predicted", "held", "fallback")
 
 _BEGIN, _TICK, _PACKET, _TIMEOUT = 0, 1, 2, 3
@@ -341,9 +341,10 @@ class _Lane:
         self.positions = np.array([p for p, _, _ in self.events], dtype=np.int64)
         self.timeout_gains = _pd_gains(cfg, cfg.wait_dd, (R,)) if self.kind == "dd" else None
         # state of the plant and metrics
-        self.x = np.zeros((R, nx))
-        self.B_fixed = np.zeros((0, engine.LN))
-        self.gam_fixed = np.zeros((0, nx))
+        self.rows = np.arange(R)
+        self.xT = np.zeros((nx, R))  # plant state, one column per run
+        self.BT_fixed = np.zeros((engine.LN, 0))
+        self.gamT_fixed = np.zeros((nx, 0))
         self.E = np.zeros(R)
         self.ymax = np.full(R, -np.inf)
         self.ymin = np.full(R, np.inf)
@@ -403,8 +404,8 @@ class _Lane:
     def _estimate(self, k: int) -> tuple[FloatArray, BoolArray]:
         i = k - self.st_k
         valid = (i >= 1) & (i < self.width)
-        idx = np.clip(i, 0, self.width - 1)
-        est = np.take_along_axis(self.st_u, idx[:, None], axis=1)[:, 0]
+        idx = np.minimum(np.maximum(i, 0), self.width - 1)
+        est = self.st_u[self.rows, idx]
         return est, valid
 
     def _fallback(self, mask: BoolArray, now: float) -> None:
@@ -417,7 +418,7 @@ class _Lane:
         elif cfg.fallback == "ramp":
             frac = np.maximum(0.0, 1.0 - (now - self.fb_at) / cfg.ramp_time)
             self.value = np.where(mask, self.fb_from * frac, self.value)
-        self.source = np.where(mask, FALLBACK, self.source).astype(np.int8)
+        self.source = np.where(mask, FALLBACK, self.source)
 
     def begin(self, k: int, now: float) -> None:
         self.u_prev = np.where(self.has_cur, self.u_cur, self.u_prev)
@@ -433,7 +434,7 @@ class _Lane:
         self.has_cur = valid.copy()
         act = _pd_action(self.pd_K, self.pd_d, est, self.u_prev)
         self.value = np.where(valid, act, self.value)
-        self.source = np.where(valid, PREDICTED, self.source).astype(np.int8)
+        self.source = np.where(valid, PREDICTED, self.source)
         self._fallback(~valid, now)
 
     def tick(self, j: int, now: float) -> None:
@@ -441,7 +442,7 @@ class _Lane:
         act = _pd_action(self.pd_K, self.pd_d, self.u_cur, self.u_cur)
         self.value = np.where(hc, act, self.value)
         src = np.where(self.arrived, ACTUAL, PREDICTED)
-        self.source = np.where(hc, src, self.source).astype(np.int8)
+        self.source = np.where(hc, src, self.source)
         if self.kind == "dd":
             self._fallback(~hc & (self.source != HELD), now)
         else:
@@ -469,7 +470,7 @@ class _Lane:
         prev = np.where(slot == 0, self.u_prev, u)
         act = _pd_action(self.pd_K, self.pd_d, u, prev)
         self.value = np.where(apply, act, self.value)
-        self.source = np.where(apply, ACTUAL, self.source).astype(np.int8)
+        self.source = np.where(apply, ACTUAL, self.source)
 
     def timeout(self, k: int, n: int, now: float) -> None:
         assert self.timeout_gains is not None
@@ -484,7 +485,7 @@ class _Lane:
         slot = min(n // self.engine.tm.L, self.engine.tm.N - 1)
         act = _pd_action(self.pd_K, self.pd_d, est, self.u_prev if slot == 0 else est)
         self.value = np.where(go, act, self.value)
-        self.source = np.where(go, PREDICTED, self.source).astype(np.int8)
+        self.source = np.where(go, PREDICTED, self.source)
         self._fallback(active & ~valid, now)
 
     # ---- one sensor period -------------------------------------------------------------
@@ -492,20 +493,19 @@ class _Lane:
     def period(
         self, k: int, lr_lost: BoolArray, rl_lost: BoolArray, n_tau: IntArray
     ) -> tuple[FloatArray, FloatArray, IntArray]:
-        """Run the events of period k; returns (dw at the fixed events (R, nf), dw of the
+        """Run the events of period k; returns (dw at the fixed events (nf, R), dw of the
         packet (R,), packet instant (R,), ``L N`` where none)."""
         eng = self.engine
         tm = eng.tm
         LN = eng.LN
-        x = self.x
-        y_meas = x @ eng.C
-        has_pkt, pkt = self.remote(k, y_meas, x, self.value, lr_lost)
+        y_meas = eng.C @ self.xT
+        has_pkt, pkt = self.remote(k, y_meas, self.xT.T, self.value, lr_lost)
         delivered = has_pkt & ~rl_lost & (n_tau < LN)
         n_pkt = np.where(delivered, n_tau, LN)
         now0 = k * tm.NT
         act = eng.actuate
         w = np.zeros(self.R)
-        dW = np.empty((self.R, len(self.events)))
+        dW = np.empty((len(self.events), self.R))
         dP = np.zeros(self.R)
         pending = delivered.copy()
         for i, (n, ev, j) in enumerate(self.events):
@@ -525,7 +525,7 @@ class _Lane:
             else:
                 self.timeout(k, n, now)
             wn = act(self.value)
-            dW[:, i] = wn - w
+            dW[i] = wn - w
             w = wn
         if pending.any():
             self.packet(k, pending, pkt, n_pkt, now0)
@@ -613,8 +613,9 @@ class BatchEngine:
         self.nx = plant.order
         seg = Segments.build(d, LN)
         self.C = d.C[0].copy()
-        self.ApowT = seg.Apow[LN].T.copy()
+        self.Apow = seg.Apow[LN].copy()
         self.Gam = seg.Gam  # (LN+1, nx)
+        self.GamT = np.ascontiguousarray(seg.Gam.T)  # (nx, LN+1)
         self.CA = seg.CA[:LN]  # (LN, nx)
         # Tab[n, l] = C Gam[l - n] for l >= n (0 otherwise); row LN is all zeros.
         CG = seg.CG
@@ -631,36 +632,44 @@ class BatchEngine:
         )
 
     def _design(self, lane: _Lane, dW: FloatArray, dP: FloatArray, n_pkt: IntArray) -> _Design:
-        """The period's outputs as ``X @ B`` (+ a windowed gather); advances ``lane.x``."""
-        LN = self.LN
+        """The period's outputs as ``BT @ XT`` (+ a windowed gather); advances ``lane.xT``."""
+        LN, nx = self.LN, self.nx
+        nf = dW.shape[0]
         got = n_pkt < LN
-        B = lane.B_fixed
-        parts = [lane.x, dW]
+        BT = lane.BT_fixed
         window: tuple[int, int, IntArray, FloatArray] | None = None
+        tail = False
         if got.any():
             n_lo = int(n_pkt[got].min())
             n_hi = int(n_pkt[got].max()) + 1
-            # Columns from n_hi on: the packet's input change acts through the state at n_hi,
-            # C Gam[l - n] = C A^(l - n_hi) Gam[n_hi - n] + C Gam[l - n_hi].
-            if n_hi < LN:
-                parts += [self.Gam[np.clip(n_hi - n_pkt, 0, LN)] * dP[:, None], dP[:, None]]
-                B = np.concatenate([B, self._tail(n_hi)], axis=0)
+            tail = n_hi < LN
             # Columns n_lo .. n_hi - 1, where arrival instants differ: a gather.
-            window = (n_lo, n_hi, np.where(got, n_pkt, LN), dP)
-        XT = np.ascontiguousarray(np.concatenate(parts, axis=1).T)
-        xn = lane.x @ self.ApowT + dW @ lane.gam_fixed
+            window = (n_lo, n_hi, n_pkt, dP)
+        XT = np.empty((nx + nf + (nx + 1 if tail else 0), lane.R))
+        XT[:nx] = lane.xT
+        XT[nx : nx + nf] = dW
         if window is not None:
-            xn += self.Gam[LN - np.minimum(n_pkt, LN)] * dP[:, None]
-        lane.x = xn
-        return _Design(XT, np.ascontiguousarray(B.T), window)
+            n_hi = window[1]
+            if tail:
+                # From n_hi on the packet's input change acts through the state at n_hi:
+                # C Gam[l - n] = C A^(l - n_hi) Gam[n_hi - n] + C Gam[l - n_hi].
+                idx = np.maximum(n_hi - n_pkt, 0)
+                np.multiply(self.GamT[:, idx], dP, out=XT[nx + nf : 2 * nx + nf])
+                XT[-1] = dP
+                BT = np.concatenate([BT, self._tail(n_hi)], axis=1)
+        xT = self.Apow @ lane.xT + lane.gamT_fixed @ dW
+        if window is not None:
+            xT += self.GamT[:, LN - np.minimum(n_pkt, LN)] * dP
+        lane.xT = xT
+        return _Design(XT, BT, window)
 
     def _tail(self, n_hi: int) -> FloatArray:
         tail = self._tails.get(n_hi)
         if tail is None:
             LN, nx = self.LN, self.nx
-            tail = np.zeros((nx + 1, LN))
-            tail[:nx, n_hi:] = self.CA[: LN - n_hi].T
-            tail[nx, n_hi:] = self.Tab[0, : LN - n_hi]
+            tail = np.zeros((LN, nx + 1))
+            tail[n_hi:, :nx] = self.CA[: LN - n_hi]
+            tail[n_hi:, nx] = self.Tab[0, : LN - n_hi]
             self._tails[n_hi] = tail
         return tail
 
@@ -691,8 +700,8 @@ class BatchEngine:
         lanes = [_Lane(self, n, R) for n in names]
         for lane in lanes:
             lane.prime()
-            lane.B_fixed = np.concatenate([self.CA.T, self.Tab[lane.positions]], axis=0)
-            lane.gam_fixed = self.Gam[self.LN - lane.positions]
+            lane.BT_fixed = np.concatenate([self.CA, self.TabT[:, lane.positions]], axis=1)
+            lane.gamT_fixed = np.ascontiguousarray(self.GamT[:, self.LN - lane.positions])
         LN = self.LN
         ys = {n: np.empty((R, self.n_steps)) for n in names} if keep_y else {}
         no_loss = np.zeros(R, dtype=bool)
@@ -728,7 +737,7 @@ class BatchEngine:
                     Y = np.matmul(des.BT, des.XT[:, sl], out=y_nom if i == 0 else y_s)
                     if des.window is not None:
                         n_lo, n_hi, rows, dP = des.window
-                        Y[n_lo:n_hi] += np.take(self.TabT[n_lo:n_hi], rows[sl], axis=1) * dP[sl]
+                        Y[n_lo:n_hi] += self.TabT[n_lo:n_hi, rows[sl]] * dP[sl]
                     if width < LN:
                         Y = Y[:width]
                     if keep_y:

@@ -118,12 +118,13 @@ def timed_montecarlo(
     strategies: Sequence[str],
     **kwargs: Any,
 ) -> tuple[dict[str, Any], dict[str, float]]:
-    """:func:`run_montecarlo` and its performance: wall time, basic steps per second, RSS."""
-    t0 = time.perf_counter()
+    """:func:`run_montecarlo` and its performance: wall and CPU time, steps per second, RSS."""
+    t0, c0 = time.perf_counter(), time.process_time()
     res = simulate_runs(system, network, strategies, **kwargs)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     perf = {
         "wall_s": wall,
+        "cpu_s": cpu,
         "basic_steps": float(res.steps),
         "basic_steps_per_s": res.steps / wall if wall > 0 else math.inf,
         "peak_rss_mb": peak_rss_mb(),
