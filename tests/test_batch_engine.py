@@ -12,8 +12,9 @@ from dualrate.config import Timing
 from dualrate.network.delay import Uniform
 from dualrate.network.loss import Bernoulli
 from dualrate.network.model import NetworkModel
+from dualrate.plant import Actuation
 from dualrate.scenarios import load_scenario
-from dualrate.simulate import simulate
+from dualrate.simulate import System, simulate
 from dualrate.simulate.batch import BatchRealisation, realise_batch, simulate_batch
 from dualrate.summary import summarise
 
@@ -57,6 +58,13 @@ def _case(name: str):  # type: ignore[no-untyped-def]
         )
         net = NetworkModel(Bernoulli(0.35, 5), Bernoulli(0.35, 5), Uniform(0.0, 0.25))
         return sc.system(q=5.0, config=cfg), net, 5.0
+    if name == "dead-zone-cut-compensated-no-nl-prediction":
+        sc = load_scenario("experiment")
+        act = Actuation(saturation=0.5, dead_zone=0.06, dead_zone_model="cut", compensation=True)
+        model = dataclasses.replace(sc.model, actuation=act)
+        cfg = dataclasses.replace(sc.config, predict_nonlinearities=False)
+        system = System(cfg, model.with_mismatch(15.0, 0.0), model, sc.reference)
+        return system, sc.network, 5.0
     raise KeyError(name)
 
 
@@ -67,6 +75,7 @@ CASES = [
     "dead-zone-mismatch-H5",
     "H2-M3-zero-fallback-N3",
     "ramp-skip-late-packets",
+    "dead-zone-cut-compensated-no-nl-prediction",
 ]
 
 
@@ -137,3 +146,19 @@ def test_short_realisation_is_rejected() -> None:
     real = realise_batch(sc.network, 3, [1], sc.config.timing.t)
     with pytest.raises(ValueError, match="realisation"):
         simulate_batch(sc.system(), ["di-p"], real, duration=2.0)
+
+
+def test_late_packet_case_exercises_timeouts_drops_and_fallback() -> None:
+    """The 'ramp-skip-late-packets' case has packets after the DD waiting time, packets
+    beyond NT (dropped) and periods on the fallback, so the agreement covers them."""
+    system, net, duration = _case("ramp-skip-late-packets")
+    tm = system.config.timing
+    real = realise_batch(
+        net, -(-tm.steps(duration) // tm.steps_per_period), list(range(100, 112)), tm.t
+    )
+    tau = real.tau[~np.isnan(real.tau)]
+    assert (tau > system.config.wait_dd).any() and (tau >= tm.NT).any()
+    sources = {
+        s for i in range(3) for s in simulate(system, "dd-p", real.run(i), duration=duration).source
+    }
+    assert {"fallback", "predicted", "actual"} <= sources
