@@ -550,7 +550,8 @@ class BatchResult:
     y : dict of ndarray (R, n_steps)
         The outputs at the basic period, only when asked for (``keep_y=True``).
     steps : int
-        Basic periods simulated (runs x steps x strategies).
+        Basic periods simulated: runs x steps for each networked strategy, plus the
+        steps of the one nominal run.
     """
 
     E: dict[str, FloatArray] = field(default_factory=dict)
@@ -663,6 +664,23 @@ class BatchEngine:
         lane.xT = xT
         return _Design(XT, BT, window)
 
+    def _samples(
+        self,
+        lane: _Lane,
+        des: _Design,
+        sl: slice = slice(None),
+        out: FloatArray | None = None,
+    ) -> FloatArray:
+        """Output samples (L N, runs of ``sl``) of a designed period."""
+        XT = des.XT[:, sl]
+        if out is not None:
+            out = out[:, : XT.shape[1]]
+        Y = np.matmul(des.BT, XT, out=out)
+        if des.window is not None:
+            n_lo, n_hi, rows, dP = des.window
+            Y[n_lo:n_hi] += self.TabT[n_lo:n_hi, rows[sl]] * dP[sl]
+        return Y
+
     def _tail(self, n_hi: int) -> FloatArray:
         tail = self._tails.get(n_hi)
         if tail is None:
@@ -684,7 +702,8 @@ class BatchEngine:
         """Simulate ``strategies`` on every run of ``realisation`` (all in one batch).
 
         Nominal and DD-NP are always simulated too, since E and O are taken against
-        nominal and J1 and J2 against DD-NP of the same run. The controller logic runs on
+        nominal and J1 and J2 against DD-NP of the same run; nominal, which sees no
+        network, is the same for every run and is simulated once. The controller logic runs on
         all runs at once; the output samples are produced and reduced ``block`` runs at a
         time, so that they stay in cache.
         """
@@ -697,60 +716,64 @@ class BatchEngine:
             raise ValueError(
                 f"realisation: {realisation.n_periods} periods, the duration needs {self.n_periods}"
             )
-        lanes = [_Lane(self, n, R) for n in names]
+        # Nominal sees no network, so it is the same for every run: simulated once.
+        lanes = [_Lane(self, n, 1 if n == "nominal" else R) for n in names]
         for lane in lanes:
             lane.prime()
             lane.BT_fixed = np.concatenate([self.CA, self.TabT[:, lane.positions]], axis=1)
             lane.gamT_fixed = np.ascontiguousarray(self.GamT[:, self.LN - lane.positions])
+        nom, others = lanes[0], lanes[1:]
         LN = self.LN
-        ys = {n: np.empty((R, self.n_steps)) for n in names} if keep_y else {}
-        no_loss = np.zeros(R, dtype=bool)
-        zero_tau = np.zeros(R, dtype=np.int64)
+        ys = {n: np.empty((R, self.n_steps)) for n in names if n != "nominal"} if keep_y else {}
+        y_nominal = np.empty(self.n_steps)
+        no_loss = np.zeros(1, dtype=bool)
+        zero_tau = np.zeros(1, dtype=np.int64)
         with np.errstate(invalid="ignore"):
             n_tau_all = np.where(
                 np.isnan(realisation.tau), LN, np.rint(realisation.tau / self.tm.t)
             ).astype(np.int64)
         blocks = [slice(a, min(R, a + block)) for a in range(0, R, block)]
-        bufs: dict[int, tuple[FloatArray, FloatArray, FloatArray]] = {}
+        bufs: dict[int, tuple[FloatArray, FloatArray]] = {}
         for k in range(self.n_periods):
             lo = k * LN
             width = min(LN, self.n_steps - lo)
+            y_nom = self._samples(
+                nom, self._design(nom, *nom.period(k, no_loss, no_loss, zero_tau))
+            )
+            y_nom = y_nom[:width]
+            y_nominal[lo : lo + width] = y_nom[:, 0]
+            nom.ymax = np.maximum(nom.ymax, y_nom.max(axis=0))
+            nom.ymin = np.minimum(nom.ymin, y_nom.min(axis=0))
             designs = []
-            for lane in lanes:
-                if lane.networked:
-                    lr, rl, nt = (
-                        realisation.lr_lost[:, k],
-                        realisation.rl_lost[:, k],
-                        n_tau_all[:, k],
-                    )
-                else:
-                    lr, rl, nt = no_loss, no_loss, zero_tau
-                dW, dP, n_pkt = lane.period(k, lr, rl, nt)
-                designs.append(self._design(lane, dW, dP, n_pkt))
+            for lane in others:
+                lr, rl, nt = (
+                    realisation.lr_lost[:, k],
+                    realisation.rl_lost[:, k],
+                    n_tau_all[:, k],
+                )
+                designs.append(self._design(lane, *lane.period(k, lr, rl, nt)))
             for sl in blocks:
                 nb = sl.stop - sl.start
                 if nb not in bufs:
-                    bufs[nb] = (np.empty((LN, nb)), np.empty((LN, nb)), np.empty((LN, nb)))
-                y_nom, y_s, diff = bufs[nb]
-                for i, (lane, des) in enumerate(zip(lanes, designs, strict=True)):
+                    bufs[nb] = (np.empty((LN, nb)), np.empty((LN, nb)))
+                y_s, diff = bufs[nb]
+                for lane, des in zip(others, designs, strict=True):
                     # Samples are rows, runs are columns: the reductions run along rows.
-                    Y = np.matmul(des.BT, des.XT[:, sl], out=y_nom if i == 0 else y_s)
-                    if des.window is not None:
-                        n_lo, n_hi, rows, dP = des.window
-                        Y[n_lo:n_hi] += self.TabT[n_lo:n_hi, rows[sl]] * dP[sl]
-                    if width < LN:
-                        Y = Y[:width]
+                    Y = self._samples(lane, des, sl, out=y_s)[:width]
                     if keep_y:
                         ys[lane.name][sl, lo : lo + width] = Y.T
                     mx, mn = lane.ymax[sl], lane.ymin[sl]
                     np.maximum(mx, Y.max(axis=0), out=mx)
                     np.minimum(mn, Y.min(axis=0), out=mn)
-                    if i > 0:
-                        D = np.subtract(Y, y_nom[:width], out=diff[:width])
-                        np.abs(D, out=D)
-                        lane.E[sl] += D.sum(axis=0)
-        res = BatchResult(steps=R * self.n_steps * len(names), y=ys)
-        nom = lanes[0]
+                    D = np.subtract(Y, y_nom, out=diff[:width])
+                    np.abs(D, out=D)
+                    lane.E[sl] += D.sum(axis=0)
+        if keep_y:
+            ys["nominal"] = np.broadcast_to(y_nominal, (R, self.n_steps)).copy()
+        res = BatchResult(steps=self.n_steps * (1 + R * len(others)), y=ys)
+        nom.E = np.zeros(R)
+        nom.ymax = np.broadcast_to(nom.ymax, (R,)).copy()
+        nom.ymin = np.broadcast_to(nom.ymin, (R,)).copy()
         for lane in lanes:
             res.E[lane.name] = lane.E
             res.O[lane.name] = np.maximum(
