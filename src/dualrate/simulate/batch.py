@@ -734,6 +734,7 @@ class BatchEngine:
             ).astype(np.int64)
         blocks = [slice(a, min(R, a + block)) for a in range(0, R, block)]
         bufs: dict[int, tuple[FloatArray, FloatArray]] = {}
+        ones = np.ones(LN)
         for k in range(self.n_periods):
             lo = k * LN
             width = min(LN, self.n_steps - lo)
@@ -767,7 +768,7 @@ class BatchEngine:
                     np.minimum(mn, Y.min(axis=0), out=mn)
                     D = np.subtract(Y, y_nom, out=diff[:width])
                     np.abs(D, out=D)
-                    lane.E[sl] += D.sum(axis=0)
+                    lane.E[sl] += ones[:width] @ D  # column sums, by BLAS
         if keep_y:
             ys["nominal"] = np.broadcast_to(y_nominal, (R, self.n_steps)).copy()
         res = BatchResult(steps=self.n_steps * (1 + R * len(others)), y=ys)
