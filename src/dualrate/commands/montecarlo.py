@@ -38,6 +38,9 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
+_BAR = "{l_bar}{bar}| {n:.0f}/{total_fmt} runs [{elapsed}<{remaining}]"
+
+
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -61,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     system = sc.system(q=args.q, r=args.r, config=cfg)
     names = list(STRATEGIES) if args.strategy == "all" else [args.strategy]
     seed = sc.seed if args.seed is None else args.seed
-    with tqdm(total=args.runs, desc="montecarlo", unit="run", file=None) as bar:
+    with tqdm(total=args.runs, desc="montecarlo", unit="run", bar_format=_BAR, file=None) as bar:
         stats, perf = timed_montecarlo(
             system,
             sc.network,
@@ -72,6 +75,8 @@ def run(args: argparse.Namespace) -> int:
             chunk=args.chunk,
             progress=bar.update,
         )
+        bar.n = args.runs  # the per-period shares are floats
+        bar.refresh()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     doc = dict(stats)

@@ -142,7 +142,8 @@ def realise_batch(
     for name in ("lr", "rl"):
         raw[name] = np.empty((R, n_periods), dtype=bool)
     for i, seed in enumerate(seeds):
-        s_lr, s_rl, s_tau = np.random.SeedSequence(int(seed)).spawn(3)
+        # The children SeedSequence(seed).spawn(3) gives, built directly.
+        s_lr, s_rl, s_tau = (np.random.SeedSequence(int(seed), spawn_key=(j,)) for j in range(3))
         for name, model, ss in (("lr", network.lr, s_lr), ("rl", network.rl, s_rl)):
             rng = np.random.default_rng(ss)
             if isinstance(model, Bernoulli):
@@ -698,6 +699,7 @@ class BatchEngine:
         *,
         keep_y: bool = False,
         block: int = 512,
+        progress: Callable[[float], None] | None = None,
     ) -> BatchResult:
         """Simulate ``strategies`` on every run of ``realisation`` (all in one batch).
 
@@ -705,7 +707,8 @@ class BatchEngine:
         nominal and J1 and J2 against DD-NP of the same run; nominal, which sees no
         network, is the same for every run and is simulated once. The controller logic runs on
         all runs at once; the output samples are produced and reduced ``block`` runs at a
-        time, so that they stay in cache.
+        time, so that they stay in cache. ``progress`` is called after each sensor period
+        with the runs' share finished in it (``R / n_periods``).
         """
         for s in strategies:
             get(s)
@@ -769,6 +772,8 @@ class BatchEngine:
                     D = np.subtract(Y, y_nom, out=diff[:width])
                     np.abs(D, out=D)
                     lane.E[sl] += ones[:width] @ D  # column sums, by BLAS
+            if progress is not None:
+                progress(R / self.n_periods)
         if keep_y:
             ys["nominal"] = np.broadcast_to(y_nominal, (R, self.n_steps)).copy()
         res = BatchResult(steps=self.n_steps * (1 + R * len(others)), y=ys)
@@ -796,7 +801,7 @@ def simulate_batch(
     duration: float,
     chunk: int = 10000,
     keep_y: bool = False,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> BatchResult:
     """Simulate ``strategies`` (plus nominal and DD-NP) on every run, ``chunk`` runs at a time.
 
@@ -815,7 +820,8 @@ def simulate_batch(
     keep_y : bool
         Keep every output sample (memory ``runs x steps``; for tests).
     progress : callable or None
-        Called with the number of runs finished after each chunk.
+        Called after each sensor period with the runs' share finished (a float; the calls
+        add up to the number of runs).
     """
     if chunk < 1:
         raise ValueError("chunk: must be positive")
@@ -824,9 +830,9 @@ def simulate_batch(
     # One core per engine: the products are small, and BLAS threads only contend.
     with threadpool_limits(limits=1, user_api="blas"):
         for sl in _chunks(len(realisation), chunk):
-            out.extend(engine.run(strategies, realisation.select(sl), keep_y=keep_y))
-            if progress is not None:
-                progress(sl.stop - sl.start)
+            out.extend(
+                engine.run(strategies, realisation.select(sl), keep_y=keep_y, progress=progress)
+            )
     return out
 
 

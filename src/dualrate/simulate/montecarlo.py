@@ -62,9 +62,13 @@ def simulate_runs(
     duration: float,
     seed: int,
     chunk: int = 1000,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> BatchResult:
-    """Per-run indexes of ``runs`` realisations, drawn and simulated ``chunk`` at a time."""
+    """Per-run indexes of ``runs`` realisations, drawn and simulated ``chunk`` at a time.
+
+    ``progress`` is called as the runs go with the share of runs finished (floats that add
+    up to ``runs``).
+    """
     if runs < 1:
         raise ValueError("runs: must be positive")
     tm = system.config.timing
@@ -73,9 +77,11 @@ def simulate_runs(
     for lo in range(0, runs, chunk):
         seeds = list(range(seed + lo, seed + min(runs, lo + chunk)))
         real = realise_batch(network, n_periods, seeds, tm.t)
-        out.extend(simulate_batch(system, strategies, real, duration=duration, chunk=chunk))
-        if progress is not None:
-            progress(len(seeds))
+        out.extend(
+            simulate_batch(
+                system, strategies, real, duration=duration, chunk=chunk, progress=progress
+            )
+        )
     return out
 
 
@@ -96,7 +102,7 @@ def run_montecarlo(
     duration: float,
     seed: int,
     chunk: int = 1000,
-    progress: Callable[[int], None] | None = None,
+    progress: Callable[[float], None] | None = None,
 ) -> dict[str, Any]:
     """Statistics of the indexes over ``runs`` realisations (see :func:`summarise_runs`)."""
     res = simulate_runs(
