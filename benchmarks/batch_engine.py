@@ -30,8 +30,11 @@ import control
 import numpy as np
 
 
-def forced_response_rate(n_steps: int = 40_000, repeat: int = 3) -> float:
-    """Basic steps per second of ``control.forced_response`` on a 40,000-step LTI loop."""
+def forced_response_rate(n_steps: int = 40_000, repeat: int = 5) -> tuple[float, float]:
+    """Basic steps per second of ``control.forced_response`` on a 40,000-step LTI loop.
+
+    Returns ``(per wall second, per CPU second)``, each the best of ``repeat``.
+    """
     from dualrate.scenarios import load_scenario
 
     sc = load_scenario("paper")
@@ -40,12 +43,13 @@ def forced_response_rate(n_steps: int = 40_000, repeat: int = 3) -> float:
     loop = control.feedback(sc.config.Kp * plant, 1)
     T = np.arange(n_steps) * t
     U = np.array([sc.reference(float(v)) for v in T])
-    best = np.inf
+    best, best_cpu = np.inf, np.inf
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         control.forced_response(loop, T, U)
         best = min(best, time.perf_counter() - t0)
-    return n_steps / best
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    return n_steps / best, n_steps / best_cpu
 
 
 def cli_run(runs: int, duration: float) -> dict[str, float]:
@@ -65,17 +69,20 @@ def cli_run(runs: int, duration: float) -> dict[str, float]:
             "--out",
             out,
         ]
-        before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
         subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         wall = time.perf_counter() - t0
-        rss = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
         doc = json.loads((Path(out) / "montecarlo.json").read_text())
     return {
         "wall_s": wall,
-        "peak_rss_mb": max(rss, before) / 1024,
+        "cpu_s": cpu,
+        "peak_rss_mb": r1.ru_maxrss / 1024,
         "steps": doc["meta"]["basic_steps"],
         "engine_wall_s": doc["meta"]["wall_s"],
+        "engine_cpu_s": doc["meta"]["cpu_s"],
         "di-p_J1_p50": doc["di-p"]["J1"]["p50"],
     }
 
@@ -89,26 +96,28 @@ def main() -> int:
 
     sc = load_scenario("paper")
     steps_per_run = sc.config.timing.steps(args.duration)
-    fr = forced_response_rate()
-    print(f"forced_response, 40,000-step LTI loop: {fr:.3g} steps/s")
+    fr, fr_cpu = forced_response_rate()
+    print(f"forced_response, 40,000-step LTI loop: {fr:.3g} steps/s ({fr_cpu:.3g} per CPU second)")
     res = cli_run(args.runs, args.duration)
     dip_steps = args.runs * steps_per_run
-    all_rate = res["steps"] / res["wall_s"]
-    dip_rate = dip_steps / res["wall_s"]
     print(
         f"dualrate montecarlo --strategy di-p --runs {args.runs} --duration {args.duration:g} "
-        f"(whole process): {res['wall_s']:.2f} s, peak RSS {res['peak_rss_mb']:.0f} MB, "
-        f"DI-P median J1 {res['di-p_J1_p50']:.2f}"
+        f"(whole process): {res['wall_s']:.2f} s wall, {res['cpu_s']:.2f} s CPU, "
+        f"peak RSS {res['peak_rss_mb']:.0f} MB, DI-P median J1 {res['di-p_J1_p50']:.2f}"
     )
+    rows = [
+        ("whole process, wall", res["wall_s"], fr),
+        ("whole process, CPU", res["cpu_s"], fr_cpu),
+        ("engine only, wall", res["engine_wall_s"], fr),
+        ("engine only, CPU", res["engine_cpu_s"], fr_cpu),
+    ]
+    print(f"{'':22}{'all steps/s':>14}{'ratio':>8}{'DI-P steps/s':>15}{'ratio':>8}")
+    for label, secs, base in rows:
+        a, d = res["steps"] / secs, dip_steps / secs
+        print(f"{label:22}{a:>14.3g}{a / base:>8.0f}{d:>15.3g}{d / base:>8.0f}")
     print(
-        f"  all simulated steps (nominal + DD-NP + DI-P): {all_rate:.3g} steps/s "
-        f"= {all_rate / fr:.0f} x forced_response"
-    )
-    print(f"  DI-P steps only: {dip_rate:.3g} steps/s = {dip_rate / fr:.0f} x forced_response")
-    eng = res["steps"] / res["engine_wall_s"]
-    print(
-        f"  engine alone (no start-up, realisations included): {res['engine_wall_s']:.2f} s, "
-        f"{eng:.3g} steps/s = {eng / fr:.0f} x forced_response"
+        "all steps = every simulated basic period (DI-P + the nominal and DD-NP runs "
+        "that J1 and J2 need); ratio = against forced_response in the same run"
     )
     return 0
 
