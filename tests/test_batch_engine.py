@@ -141,6 +141,19 @@ def test_chunking_does_not_change_results() -> None:
     assert_allclose(a.J1["di-p"], b.J1["di-p"], rtol=1e-12)
 
 
+@pytest.mark.parametrize("duration", [3.05, 0.15, 0.001])
+def test_partial_last_period(duration: float) -> None:
+    """A duration that ends inside a sensor period gives the reference's samples."""
+    sc = load_scenario("experiment")
+    tm = sc.config.timing
+    real = realise_batch(sc.network, -(-tm.steps(duration) // tm.steps_per_period), [5, 6], tm.t)
+    out = simulate_batch(sc.system(), STRATS, real, duration=duration, keep_y=True)
+    for s in STRATS:
+        for i in range(2):
+            ref = simulate(sc.system(), s, real.run(i), duration=duration).y
+            assert_allclose(out.y[s][i], ref, rtol=0, atol=TOL)
+
+
 def test_short_realisation_is_rejected() -> None:
     sc = load_scenario("paper")
     real = realise_batch(sc.network, 3, [1], sc.config.timing.t)

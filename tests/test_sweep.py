@@ -77,3 +77,9 @@ def test_dask_local_cluster_gives_the_same_table(tmp_path: Path) -> None:
 def test_bad_grid_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["sweep", "--grid", "zz=1", "--out", str(tmp_path)]) == 2
     assert "zz" in capsys.readouterr().err
+
+
+def test_unreachable_dask_scheduler_exits_2(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    argv = ["sweep", "--grid", "M=1", "--runs", "2", "--duration", "1"]
+    assert main([*argv, "--dask", "tcp://127.0.0.1:9", "--out", str(tmp_path)]) == 2

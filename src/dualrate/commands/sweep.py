@@ -87,7 +87,10 @@ def _dask(
         )
         client = Client(cluster)
     else:
-        client = Client(address)
+        try:
+            client = Client(address, timeout="10s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError("--dask", "address", f"cannot reach {address!r}: {exc}") from None
     try:
         futs = [client.submit(run_point, *t, pure=False) for t in tasks]
         index = {f.key: i for i, f in enumerate(futs)}
