@@ -62,6 +62,11 @@ class RemoteController:
         ``r(t)``; the PI samples it at ``k NT`` and the prediction at ``(k+i) NT``.
     prediction : bool
         ``False`` gives a packet with the current action only (DD-NP).
+    plant_id : int
+        Identifier copied into the control packets.
+    predictor : Predictor or None
+        A prebuilt prediction stage for ``(config, model, kind)`` to share between many
+        controllers (it keeps no per-plant state); ``None`` builds one.
     """
 
     def __init__(
@@ -73,6 +78,7 @@ class RemoteController:
         *,
         prediction: bool = True,
         plant_id: int = 0,
+        predictor: Predictor | None = None,
     ) -> None:
         self.config = config
         self.kind = kind
@@ -80,7 +86,9 @@ class RemoteController:
         self.prediction = prediction and config.horizon > 0
         self.plant_id = plant_id
         self._pi = config.pi
-        self._predictor = Predictor(config, model, kind) if self.prediction else None
+        if self.prediction and predictor is None:
+            predictor = Predictor(config, model, kind)
+        self._predictor = predictor if self.prediction else None
         self._u_prev = 0.0
         self._e_prev = 0.0
         self._last_y: float | None = None

@@ -18,6 +18,7 @@ Examples
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import Literal
@@ -68,6 +69,8 @@ class Actuation:
 
     def __call__(self, u: float | FloatArray) -> float | FloatArray:
         """Effective plant input for a commanded ``u`` (scalar or array)."""
+        if isinstance(u, float | int):
+            return self._scalar(float(u))
         v = np.asarray(u, dtype=float)
         dz = self.dead_zone or 0.0
         if self.compensation and dz:
@@ -82,6 +85,20 @@ class Actuation:
                 v = np.where(inside, 0.0, v)
         if np.ndim(v) == 0:
             return float(v)
+        return v
+
+    def _scalar(self, v: float) -> float:
+        """The same map as :meth:`__call__` on one float, without numpy (the hot path)."""
+        dz = self.dead_zone or 0.0
+        if self.compensation and dz and v != 0.0:
+            v = v + math.copysign(dz, v)
+        if self.saturation is not None:
+            v = min(max(v, -self.saturation), self.saturation)
+        if dz:
+            if abs(v) <= dz:
+                return 0.0
+            if self.dead_zone_model == "shift":
+                v = v - math.copysign(dz, v)
         return v
 
 

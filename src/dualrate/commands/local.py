@@ -1,0 +1,130 @@
+"""``dualrate local``: sensor, actuator and a real-time simulated plant over UDP."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dualrate.errors import InputError
+from dualrate.runtime.clock import ScaledClock
+from dualrate.runtime.keys import add_key_arguments, key_from_args
+from dualrate.runtime.local import LocalNode, LocalReport
+from dualrate.runtime.netaddr import connect_udp, parse_addr
+from dualrate.runtime.plant_io import SimulatedPlant, trajectory
+from dualrate.runtime.realtime import enter_realtime
+from dualrate.runtime.signals import StopFlag
+from dualrate.scenarios import Scenario, load_scenario
+from dualrate.strategies import STRATEGIES, get
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "local",
+        help="run the local side (sensor, actuator, simulated plant) over UDP",
+        description="Sample at NT, actuate at T on monotonic deadlines, apply control packets "
+        "as they arrive. Writes the per-period log, the stats, and the network trace.",
+    )
+    p.add_argument("--scenario", default="experiment", help="built-in name or TOML file")
+    p.add_argument("--strategy", default="di-p", choices=list(STRATEGIES), help="default di-p")
+    p.add_argument("--remote", required=True, help="HOST:PORT of the remote (or of a relay)")
+    add_key_arguments(p)
+    p.add_argument("--duration", type=float, required=True, help="scenario seconds")
+    p.add_argument("--time-scale", type=float, default=1.0, help="wall s per scenario s")
+    p.add_argument("--log", required=True, help="CSV, one row per sensor period")
+    p.add_argument("--stats", required=True, help="JSON statistics")
+    p.add_argument(
+        "--trace",
+        default=None,
+        help="network trace CSV k,lr_lost,rl_lost,tau (default: LOG.trace.csv)",
+    )
+    p.add_argument(
+        "--fine-log", default=None, help="also write t,r,y,u at the basic period t (CSV)"
+    )
+    p.add_argument("--plant-id", type=int, default=1, help="plant identifier (default 1)")
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        help="SCHED_FIFO priority 1-99 for the loop (default 0: normal scheduling)",
+    )
+    p.set_defaults(func=run)
+
+
+def trace_path(log: str) -> Path:
+    """Default trace file next to the log: ``run.csv`` -> ``run.trace.csv``."""
+    p = Path(log)
+    return p.with_name(p.stem + ".trace.csv")
+
+
+def write_fine_log(path: str | Path, sc: Scenario, report: LocalReport, duration: float) -> None:
+    """``t,r,y,u`` at every basic period, rebuilt exactly from the plant's actuation events."""
+    tm = sc.config.timing
+    n = min(tm.steps(duration), len(report.records) * tm.steps_per_period)
+    t = np.arange(n, dtype=np.float64) * tm.t
+    y, u = trajectory(sc.plant(), report.events, t)
+    r = np.array([sc.reference(float(v)) for v in t])
+    with open(path, "w") as f:
+        f.write("t,r,y,u\n")
+        for row in zip(t, r, y, u, strict=True):
+            f.write(",".join(f"{v:.9g}" for v in row) + "\n")
+
+
+def run(args: argparse.Namespace) -> int:
+    sc = load_scenario(args.scenario)
+    strategy = get(args.strategy)
+    if not (args.duration > 0 and math.isfinite(args.duration)):
+        raise InputError("--duration", "duration", "must be positive")
+    if not args.time_scale > 0:
+        raise InputError("--time-scale", "time_scale", "must be positive")
+    if not 0 <= args.plant_id < 2**32:
+        raise InputError("--plant-id", "plant_id", "must be in 0..2^32-1")
+    key = key_from_args(args)
+    addr = parse_addr(args.remote, "--remote")
+    if addr[1] == 0:
+        raise InputError("--remote", "address", "port 0 is not a remote")
+    for opt in (args.log, args.stats):
+        parent = Path(opt).parent
+        if not parent.is_dir():
+            raise InputError(opt, "file", f"folder {str(parent)!r} does not exist")
+    if not 0 <= args.rt_priority <= 99:
+        raise InputError("--rt-priority", "priority", "must be in 0..99")
+    sock = connect_udp(addr, "--remote")
+    plant = SimulatedPlant(sc.plant())
+    clock = ScaledClock(args.time_scale, time.monotonic() + 0.02)
+    node = LocalNode(
+        sc.config,
+        strategy,
+        sc.model,
+        sc.reference,
+        plant,
+        sock,
+        key,
+        clock,
+        plant_id=args.plant_id,
+    )
+    stop = StopFlag().install()
+    sched = enter_realtime(args.rt_priority)
+    try:
+        report = node.run(args.duration, stop)
+    finally:
+        sock.close()
+    report.write_log(args.log)
+    report.realisation().write_csv(args.trace or trace_path(args.log))
+    if args.fine_log:
+        write_fine_log(args.fine_log, sc, report, args.duration)
+    stats = dict(report.stats, remote=f"{addr[0]}:{addr[1]}", scenario=sc.name, scheduler=sched)
+    Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n")
+    if not report.stats["remote_answered"] and report.records:
+        raise InputError(
+            "--remote",
+            "address",
+            f"{addr[0]}:{addr[1]}: no control packet arrived in {len(report.records)} periods; "
+            "the actuator ran on its fallback all along",
+        )
+    return 0

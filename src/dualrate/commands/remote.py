@@ -1,0 +1,92 @@
+"""``dualrate remote``: slow PI + prediction stage + packet generator for many plants over UDP."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from dualrate.errors import InputError
+from dualrate.runtime.keys import add_key_arguments, key_from_args
+from dualrate.runtime.netaddr import bind_udp, parse_addr
+from dualrate.runtime.realtime import enter_realtime
+from dualrate.runtime.remote import RemoteServer, default_wait_lr
+from dualrate.runtime.signals import StopFlag
+from dualrate.scenarios import load_scenario
+from dualrate.strategies import STRATEGIES, get
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "remote",
+        help="run the remote side (PI + prediction) over UDP until SIGINT/SIGTERM",
+        description="Serve many plants on one UDP socket: answer each measurement at once, "
+        "and send the estimated packet when a measurement is later than tau^lr_max.",
+    )
+    p.add_argument("--scenario", default="experiment", help="built-in name or TOML file")
+    p.add_argument("--strategy", default="di-p", choices=list(STRATEGIES), help="default di-p")
+    p.add_argument("--listen", required=True, help="HOST:PORT to bind (port 0: any free port)")
+    add_key_arguments(p)
+    p.add_argument("--stats", default=None, help="write statistics JSON here on exit")
+    p.add_argument("--time-scale", type=float, default=1.0, help="wall s per scenario s")
+    p.add_argument(
+        "--wait-lr",
+        type=float,
+        default=None,
+        help="tau^lr_max, scenario s (default: the delay law's bound, at most NT/2)",
+    )
+    p.add_argument(
+        "--max-wall", type=float, default=3600.0, help="stop after this many wall s (default 3600)"
+    )
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        help="SCHED_FIFO priority 1-99 for the loop (default 0: normal scheduling)",
+    )
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    sc = load_scenario(args.scenario)
+    strategy = get(args.strategy)
+    if not args.time_scale > 0:
+        raise InputError("--time-scale", "time_scale", "must be positive")
+    wait = default_wait_lr(sc.config, sc.network.delay.upper)
+    if args.wait_lr is not None:
+        if not 0 < args.wait_lr < sc.config.timing.NT:
+            raise InputError("--wait-lr", "tau_lr_max", "must be in (0, NT)")
+        wait = args.wait_lr
+    key = key_from_args(args)
+    sock = bind_udp(parse_addr(args.listen, "--listen"), "--listen")
+    if not 0 <= args.rt_priority <= 99:
+        raise InputError("--rt-priority", "priority", "must be in 0..99")
+    stop = StopFlag().install()
+    sched = enter_realtime(args.rt_priority)
+    server = RemoteServer(
+        sc.config,
+        sc.model,
+        strategy,
+        sc.reference,
+        sock,
+        key,
+        wait_lr=wait,
+        time_scale=args.time_scale,
+    )
+    host, port = sock.getsockname()
+    print(f"dualrate remote: listening on {host}:{port}", flush=True)
+    try:
+        server.run(stop, max_wall=args.max_wall)
+    finally:
+        sock.close()
+        if args.stats:
+            stats = dict(server.stats(), scheduler=sched)
+            Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n")
+    st = server.stats()["packets"]
+    print(
+        f"dualrate remote: {st['recv_lr']} measurements in, {st['sent_rl']} control packets out",
+        file=sys.stderr,
+    )
+    return 0

@@ -1,0 +1,326 @@
+"""The local side over UDP: sensor, actuator and plant on the monotonic clock.
+
+:class:`LocalNode` samples the plant every ``NT``, sends the measurement, and actuates at
+every fast instant ``jT`` with absolute deadlines taken from the monotonic clock; between
+deadlines it waits on the socket (``select`` with a microsecond timeout) so that a control
+packet is applied the moment it arrives, which gives the non-uniform pattern. It measures
+the round trip ``tau`` itself, and how late each scheduled actuation was applied.
+
+It drives the same sans-I/O :class:`~dualrate.nodes.Actuator` as the simulator. Controller
+and plant math run in scenario time; :class:`~dualrate.runtime.clock.ScaledClock` maps it
+to wall time (``--time-scale``).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import secrets
+import select
+import socket
+import time
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from dualrate.config import ControllerConfig
+from dualrate.messages import ControlPacket, Measurement
+from dualrate.network.realisation import Realisation
+from dualrate.nodes import Actuator, RemoteController
+from dualrate.plant import Plant
+from dualrate.runtime.clock import ScaledClock
+from dualrate.runtime.plant_io import PlantIO
+from dualrate.runtime.protocol import CONTROL, MAX_SIZE, Datagram, encode
+from dualrate.runtime.receiver import Receiver
+from dualrate.runtime.stats import percentiles_ms
+from dualrate.strategies import Strategy
+
+LOG_COLUMNS = ("k", "t", "r", "y", "source", "tau", "lr_lost", "rl_lost")
+
+_BEGIN, _TICK, _TIMEOUT = 0, 1, 2
+
+
+@dataclass
+class PeriodRecord:
+    """One sensor period as the local side saw it (scenario time).
+
+    ``tau`` is NaN and ``rl_lost`` true when no control packet for k arrived within the
+    period; ``lr_lost`` is ``None`` when unknown (the control packet, which says whether the
+    measurement reached the remote, was lost too).
+    """
+
+    k: int
+    t: float
+    r: float
+    y: float
+    source: str = "fallback"
+    tau: float = math.nan
+    lr_lost: bool | None = None
+    rl_lost: bool = True
+
+
+@dataclass
+class LocalReport:
+    """What a run of the local side produced."""
+
+    records: list[PeriodRecord]
+    lateness: list[float]
+    stats: dict[str, Any]
+    events: list[tuple[float, float]] = field(default_factory=list)
+
+    def realisation(self) -> Realisation:
+        """The network trace of the run (an unknown ``lr_lost`` is written as delivered)."""
+        return Realisation(
+            np.array([bool(r.lr_lost) for r in self.records], dtype=bool),
+            np.array([r.rl_lost for r in self.records], dtype=bool),
+            np.array([r.tau for r in self.records], dtype=float),
+        )
+
+    def write_log(self, path: str | Path) -> None:
+        """One row per sensor period: ``k,t,r,y,source,tau,lr_lost,rl_lost``."""
+        with open(path, "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(LOG_COLUMNS)
+            for r in self.records:
+                lr = "" if r.lr_lost is None else int(r.lr_lost)
+                tau = "" if math.isnan(r.tau) else f"{r.tau:.6f}"
+                w.writerow(
+                    [
+                        r.k,
+                        f"{r.t:.6f}",
+                        f"{r.r:.9g}",
+                        f"{r.y:.9g}",
+                        r.source,
+                        tau,
+                        lr,
+                        int(r.rl_lost),
+                    ]
+                )
+
+
+class LocalNode:
+    """Sensor + actuator + plant of one control loop, talking UDP to a remote.
+
+    Parameters
+    ----------
+    config : ControllerConfig
+        Timing, gains, horizon, fallback.
+    strategy : Strategy
+        Selects the actuator's PD kind (and whether the rest packet carries estimates).
+    model : Plant
+        The controller's model; only used to build the packet of the loop at rest that
+        primes the actuator, exactly as the simulator does.
+    reference : callable
+        ``r(t)``, logged beside ``y``.
+    plant : PlantIO
+        The plant (simulated or a hardware driver).
+    sock : socket.socket
+        A UDP socket connected to the remote (or to a relay in front of it).
+    key : bytes or None
+        Link key.
+    clock : ScaledClock
+        Scenario time against the monotonic clock.
+    plant_id : int
+        This loop's plant id.
+    session : int or None
+        Session id (random by default).
+    lead : float
+        Wall seconds between :meth:`run` being called and scenario time 0; :meth:`run`
+        re-anchors ``clock.start`` there.
+    spin : float
+        Wall seconds before each deadline from which the loop polls instead of sleeping.
+    """
+
+    def __init__(
+        self,
+        config: ControllerConfig,
+        strategy: Strategy,
+        model: Plant,
+        reference: Callable[[float], float],
+        plant: PlantIO,
+        sock: socket.socket,
+        key: bytes | None,
+        clock: ScaledClock,
+        *,
+        plant_id: int = 0,
+        session: int | None = None,
+        lead: float = 0.01,
+        spin: float = 0.0003,
+    ) -> None:
+        self.config = config
+        self.strategy = strategy
+        self.reference = reference
+        self.plant = plant
+        self.sock = sock
+        self.key = key
+        self.clock = clock
+        self.plant_id = plant_id
+        self.lead = lead
+        self.spin = spin
+        self.session = secrets.randbits(64) if session is None else session
+        self.receiver = Receiver(key, CONTROL, plant_id=plant_id)
+        self.act = Actuator(config, strategy.kind)
+        y0, x0 = plant.read(0.0)
+        primer = RemoteController(
+            config, model, strategy.kind, reference, prediction=strategy.prediction
+        )
+        self.act.prime(primer.on_measurement(Measurement(k=-1, y=y0, x=x0)))
+        self._seq = 0
+        self._counts: Counter[str] = Counter()
+        self._records: list[PeriodRecord] = []
+        self._lateness: list[float] = []
+        self._cur: PeriodRecord | None = None
+
+    # -- I/O ---------------------------------------------------------------------------
+    def _send_measurement(self, k: int, y: float, x: tuple[float, ...], u_last: float) -> None:
+        d = Datagram.measurement(
+            plant_id=self.plant_id,
+            session=self.session,
+            seq=self._seq,
+            k=k,
+            sent_at=time.monotonic(),
+            y=y,
+            x=x,
+            u_last=u_last,
+        )
+        self._seq = (self._seq + 1) & 0xFFFFFFFF
+        try:
+            self.sock.send(encode(d, self.key))
+            self._counts["sent_lr"] += 1
+        except OSError:
+            self._counts["send_errors"] += 1
+
+    def _drain(self) -> None:
+        while True:
+            try:
+                data = self.sock.recv(MAX_SIZE + 1)
+            except BlockingIOError:
+                return
+            except ConnectionRefusedError:
+                self._counts["refused"] += 1  # ICMP port unreachable: no remote there
+                continue
+            except OSError:
+                self._counts["recv_errors"] += 1
+                return
+            self._on_datagram(data)
+
+    def _on_datagram(self, data: bytes) -> None:
+        d = self.receiver.accept(data)
+        if d is None:
+            return
+        self._counts["recv_rl"] += 1
+        now = self.clock.now()
+        pkt = ControlPacket(k=d.k, u_pi=d.u_pi, measured=d.measured, plant_id=d.plant_id)
+        cur = self._cur
+        if cur is not None and d.k == cur.k and cur.rl_lost:
+            cur.rl_lost = False
+            cur.tau = now - cur.t
+            cur.lr_lost = not d.measured
+        elif cur is None or d.k < cur.k:
+            self._counts["recv_rl_late"] += 1
+        a = self.act.on_packet(pkt, now)
+        if a is not None:
+            self.plant.write(a.value, now)
+
+    def _wait_until(self, ts: float) -> float:
+        """Serve arriving packets until scenario time ``ts``; returns its wall deadline."""
+        deadline = self.clock.deadline(ts)
+        mono = self.clock.mono
+        while True:
+            rem = deadline - mono()
+            if rem <= 0:
+                return deadline
+            # Sleep until shortly before the deadline, then poll: a timer wakes late by
+            # the kernel's slack and the scheduler's latency, a poll does not.
+            ready, _, _ = select.select([self.sock], [], [], max(0.0, rem - self.spin))
+            if ready:
+                self._drain()
+
+    # -- loop --------------------------------------------------------------------------
+    def run(self, duration: float, stop: Callable[[], bool] = lambda: False) -> LocalReport:
+        """Run ``duration`` scenario seconds (whole sensor periods) or until ``stop()``."""
+        tm = self.config.timing
+        n_periods = max(1, math.ceil(tm.steps(duration) / tm.steps_per_period - 1e-9))
+        events: list[tuple[float, int, int]] = [(0.0, _BEGIN, 0)]
+        events += [(j * tm.T, _TICK, j) for j in range(1, tm.N)]
+        if self.act.timeout is not None and self.act.timeout < tm.NT:
+            events.append((self.act.timeout, _TIMEOUT, 0))
+        events.sort()
+        self.sock.setblocking(False)
+        self.clock.start = self.clock.mono() + self.lead  # scenario t = 0, after all set-up
+        t_wall0 = time.monotonic()
+        for k in range(n_periods):
+            if stop():
+                break
+            t0 = k * tm.NT
+            for offset, ev, j in events:
+                deadline = self._wait_until(t0 + offset)
+                now = self.clock.now()
+                if ev == _BEGIN:
+                    # Actuate first, then sample: the output at `now` does not depend on
+                    # the action applied from `now`, and the actuation is not delayed.
+                    u_last = self.act.value
+                    self._close_period()
+                    a = self.act.begin_period(k, t0)
+                    self.plant.write(a.value, now)
+                    self._lateness.append(time.monotonic() - deadline)
+                    y, x = self.plant.read(now)
+                    self._cur = PeriodRecord(k=k, t=t0, r=float(self.reference(t0)), y=y)
+                    self._send_measurement(k, y, x, u_last)
+                elif ev == _TICK:
+                    a = self.act.on_tick(j, t0 + offset)
+                    self.plant.write(a.value, now)
+                    self._lateness.append(time.monotonic() - deadline)
+                else:
+                    b = self.act.on_timeout(t0 + offset)
+                    if b is not None:
+                        self.plant.write(b.value, now)
+        else:
+            self._wait_until(n_periods * tm.NT)
+        self._close_period()
+        wall = time.monotonic() - t_wall0
+        return LocalReport(
+            self._records,
+            self._lateness,
+            self._stats(wall),
+            list(getattr(self.plant, "events", [])),
+        )
+
+    def _close_period(self) -> None:
+        if self._cur is not None:
+            self._cur.source = self.act.source
+            self._records.append(self._cur)
+            self._cur = None
+
+    def _stats(self, wall: float) -> dict[str, Any]:
+        recs = self._records
+        taus = [r.tau for r in recs if not r.rl_lost]
+        return {
+            "strategy": self.strategy.name,
+            "plant_id": self.plant_id,
+            "session": self.session,
+            "pid": os.getpid(),
+            "periods": len(recs),
+            "time_scale": self.clock.scale,
+            "wall_s": round(wall, 3),
+            "packets": {
+                "sent_lr": self._counts["sent_lr"],
+                "recv_rl": self._counts["recv_rl"],
+                "recv_rl_late": self._counts["recv_rl_late"],
+                "applied_rl": len(taus),
+                "refused_icmp": self._counts["refused"],
+                "send_errors": self._counts["send_errors"],
+            },
+            "receiver": self.receiver.stats(),
+            "lateness_ms": percentiles_ms(self._lateness),
+            "tau_ms": percentiles_ms(taus),
+            "sources": dict(Counter(r.source for r in recs)),
+            "lr_lost_known": sum(1 for r in recs if r.lr_lost),
+            "rl_lost": sum(1 for r in recs if r.rl_lost),
+            "remote_answered": self._counts["recv_rl"] > 0,
+        }
