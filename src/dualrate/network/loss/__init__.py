@@ -2,5 +2,7 @@
 
 from dualrate.network.loss.base import LossModel, cap_runs
 from dualrate.network.loss.bernoulli import Bernoulli
+from dualrate.network.loss.gilbert_elliott import GilbertElliott
+from dualrate.network.loss.stream import LossStream
 
-__all__ = ["Bernoulli", "LossModel", "cap_runs"]
+__all__ = ["Bernoulli", "GilbertElliott", "LossModel", "LossStream", "cap_runs"]

@@ -7,6 +7,8 @@ from abc import ABC, abstractmethod
 import numpy as np
 import numpy.typing as npt
 
+from dualrate.network.loss.stream import LossStream
+
 
 class LossModel(ABC):
     """Draws a loss pattern for one link: ``True`` where the packet of period k is lost."""
@@ -14,6 +16,10 @@ class LossModel(ABC):
     @abstractmethod
     def sample(self, rng: np.random.Generator, n: int) -> npt.NDArray[np.bool_]:
         """Loss flags for ``n`` consecutive periods."""
+
+    def stream(self) -> LossStream:
+        """A per-packet form of the model; ``n`` draws equal ``sample(rng, n)``."""
+        raise NotImplementedError(f"{type(self).__name__} has no streaming form")
 
 
 def cap_runs(lost: npt.NDArray[np.bool_], cap: int | None) -> npt.NDArray[np.bool_]:

@@ -8,6 +8,7 @@ import numpy as np
 import numpy.typing as npt
 
 from dualrate.network.loss.base import LossModel, cap_runs
+from dualrate.network.loss.stream import LossStream
 
 
 @dataclass(frozen=True)
@@ -31,3 +32,22 @@ class Bernoulli(LossModel):
 
     def sample(self, rng: np.random.Generator, n: int) -> npt.NDArray[np.bool_]:
         return cap_runs(rng.random(n) < self.p, self.max_consecutive)
+
+    def stream(self) -> BernoulliStream:
+        return BernoulliStream(self)
+
+
+class BernoulliStream(LossStream):
+    """The per-packet form of :class:`Bernoulli`: one uniform draw per packet.
+
+    >>> s, rng = Bernoulli(0.999, 2).stream(), np.random.default_rng(0)
+    >>> [s.lost(rng) for _ in range(4)]
+    [True, True, False, True]
+    """
+
+    def __init__(self, model: Bernoulli) -> None:
+        super().__init__(model.max_consecutive)
+        self.p = model.p
+
+    def _draw(self, rng: np.random.Generator) -> bool:
+        return bool(rng.random() < self.p)
