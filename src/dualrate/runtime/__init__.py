@@ -1,0 +1,1 @@
+"""Real-time UDP runtime: protocol, nodes over sockets, the impairment relay."""
