@@ -114,7 +114,9 @@ def test_corruption_flips_exactly_one_bit_at_the_stated_rate() -> None:
     n_corrupt = 0
     for ds in drive(imp, 5000):
         d = ds[0]
-        diff = np.unpackbits(np.frombuffer(bytes(a ^ b for a, b in zip(d.data, payload)), np.uint8))
+        diff = np.unpackbits(
+            np.frombuffer(bytes(a ^ b for a, b in zip(d.data, payload, strict=True)), np.uint8)
+        )
         if "corrupted" in d.action:
             n_corrupt += 1
             assert d.bit is not None and int(diff.sum()) == 1
