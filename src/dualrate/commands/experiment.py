@@ -1,0 +1,142 @@
+"""``dualrate experiment``: the paper's section 5 experiment (Table 4) as processes over UDP."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from dualrate.errors import InputError
+from dualrate.runtime.experiment import (
+    NETWORKED,
+    PAPER_TABLE4,
+    ChildError,
+    rt_priority_available,
+    run_experiment,
+)
+from dualrate.scenarios import load_scenario
+
+
+def register(sub: Any) -> None:
+    p = sub.add_parser(
+        "experiment",
+        help="run remote, relay and local on loopback for nominal and each strategy (Table 4)",
+        description="Start remote, impairment relay and local as child processes for the "
+        "nominal run (no impairment) and each strategy; compute J1, J2 against the nominal "
+        "run, draw Figure 10/11-style plots, write DIR/summary.json.",
+    )
+    p.add_argument("--strategy", default="all", choices=[*NETWORKED, "all"], help="default all")
+    p.add_argument("--scenario", default="experiment", help="built-in name or TOML file")
+    p.add_argument("--duration", type=float, default=20.0, help="scenario seconds (default 20)")
+    p.add_argument("--time-scale", type=float, default=0.5, help="wall s per scenario s")
+    p.add_argument("--seed", type=int, default=None, help="relay seed (default: the scenario's)")
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=None,
+        help="SCHED_FIFO priority of remote and local (default: 10 if allowed, else 0)",
+    )
+    p.add_argument("--out", default="out/experiment", help="output folder")
+    p.set_defaults(func=run)
+
+
+def format_table(summary: dict[str, Any]) -> str:
+    """Table 4 analogue beside the paper's values, then the timing figures."""
+    lines = [
+        f"{'output':<8}{'E':>10}{'J1 %':>9}{'O':>10}{'J2 %':>9}   |"
+        f"{'paper E':>9}{'J1 %':>8}{'O':>8}{'J2 %':>8}"
+    ]
+
+    def f(v: Any, w: int, p: int) -> str:
+        return (
+            f"{'-':>{w}}"
+            if v is None or (isinstance(v, float) and math.isnan(v))
+            else f"{v:>{w}.{p}f}"
+        )
+
+    for name, row in summary["strategies"].items():
+        pp = PAPER_TABLE4.get(name, {})
+        lines.append(
+            f"{name:<8}{f(row['E'], 10, 2)}{f(row['J1'], 9, 2)}{f(row['O'], 10, 4)}"
+            f"{f(row['J2'], 9, 2)}   |{f(pp.get('E'), 9, 2)}{f(pp.get('J1'), 8, 2)}"
+            f"{f(pp.get('O'), 8, 3)}{f(pp.get('J2'), 8, 2)}"
+        )
+    lines.append("")
+    lines.append(
+        f"{'run':<8}{'lateness p50':>13}{'p99':>8}{'max ms':>8}{'compute p50':>13}{'p99 ms':>8}"
+        f"   packets lr sent/recv, rl sent/recv"
+    )
+    rows = dict(summary["strategies"])
+    if "nominal" in summary:
+        rows = {"nominal": summary["nominal"], **rows}
+    for name, row in rows.items():
+        la, rc, pk = row["lateness_ms"], row["remote_compute_ms"], row["packets"]
+        lines.append(
+            f"{name:<8}{f(la['p50'], 13, 3)}{f(la['p99'], 8, 3)}{f(la['max'], 8, 3)}"
+            f"{f(rc['p50'], 13, 3)}{f(rc['p99'], 8, 3)}   "
+            f"{pk['sent_lr']}/{pk['recv_lr']}, {pk['sent_rl']}/{pk['recv_rl']}"
+        )
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    sc = load_scenario(args.scenario)
+    if not (args.duration > 0 and math.isfinite(args.duration)):
+        raise InputError("--duration", "duration", "must be positive")
+    if not args.time_scale > 0:
+        raise InputError("--time-scale", "time_scale", "must be positive")
+    out = Path(args.out)
+    strategies = list(NETWORKED) if args.strategy == "all" else ["dd-np", args.strategy]
+    strategies = list(dict.fromkeys(strategies))
+    prio = rt_priority_available() if args.rt_priority is None else args.rt_priority
+    from tqdm import tqdm
+
+    with tqdm(total=1 + len(strategies), desc="experiment runs", file=sys.stderr) as bar:
+        try:
+            summary, results = run_experiment(
+                strategies,
+                scenario=args.scenario,
+                duration=args.duration,
+                time_scale=args.time_scale,
+                out=out,
+                seed=args.seed,
+                rt_priority=prio,
+                progress=bar,
+            )
+        except ChildError as exc:
+            print(f"dualrate experiment: error: {exc}", file=sys.stderr)
+            return 1
+    summary.update(
+        scenario=sc.name,
+        duration=args.duration,
+        time_scale=args.time_scale,
+        rt_priority=prio,
+        paper_table4=PAPER_TABLE4,
+        metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the local's actuations",
+    )
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    from dualrate.plotting import plot_responses
+
+    nom = {"nominal": results["nominal"]}
+    dd: dict[str, Any] = {k: results[k] for k in ("dd-np", "dd-p") if k in results}
+    if dd:
+        last = results[list(dd)[-1]]
+        plot_responses(
+            {**nom, **dd},
+            last.realisation,
+            title=f"{sc.name} over UDP: nominal vs DD-NP vs DD-P (Figure 10 style)",
+            path=out / "figure10.png",
+        )
+    if "di-p" in results:
+        plot_responses(
+            {**nom, "di-p": results["di-p"]},
+            results["di-p"].realisation,
+            title=f"{sc.name} over UDP: nominal vs DI-P (Figure 11 style)",
+            path=out / "figure11.png",
+        )
+    print(format_table(summary))
+    print(f"wrote {out}/")
+    return 0

@@ -1,0 +1,366 @@
+"""The paper's experiment (section 5, Table 4) as real processes on loopback.
+
+For each strategy :func:`run_experiment` starts a remote, an impairment relay and a local
+as child processes (``python -m dualrate.cli ...``), waits for the local to finish, stops
+the others with SIGTERM, and reads their logs. The nominal run is a separate real run with
+the relay passing everything through (``--no-impairment``). J1 and J2 are computed with
+:func:`dualrate.summary.summarise` on the output rebuilt at the basic period ``t`` from the
+local's actuation events (``--fine-log``), the same grid as the simulator's indexes.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from dualrate.network.realisation import Realisation
+from dualrate.runtime.keys import write_key
+from dualrate.scenarios import load_scenario
+from dualrate.simulate.result import SimulationResult
+from dualrate.summary import summarise
+
+PAPER_TABLE4 = {
+    "dd-np": {"E": 290.55, "J1": 0.0, "O": 0.042, "J2": 0.0},
+    "dd-p": {"E": 207.53, "J1": 28.58, "O": 0.012, "J2": 70.80},
+    "di-p": {"E": 19.53, "J1": 93.28, "O": 0.001, "J2": 97.62},
+}
+"""Table 4 of the paper (experiment)."""
+
+NETWORKED = ("dd-np", "dd-p", "di-p")
+
+
+class ChildError(RuntimeError):
+    """A child process failed; the message names it and quotes its last stderr line."""
+
+
+class Children:
+    """The child processes of an experiment; :meth:`stop_all` ends every one of them."""
+
+    def __init__(self) -> None:
+        self.procs: list[tuple[str, subprocess.Popen[str], IO[str]]] = []
+
+    def start(self, name: str, args: Sequence[str], err_path: Path) -> subprocess.Popen[str]:
+        err = open(err_path, "w")
+        p = subprocess.Popen(
+            [sys.executable, "-m", "dualrate.cli", *args],
+            stdout=subprocess.PIPE,
+            stderr=err,
+            text=True,
+            start_new_session=True,  # Ctrl-C reaches the parent only; it shuts children down
+        )
+        self.procs.append((name, p, err))
+        return p
+
+    def stop(self, p: subprocess.Popen[str], timeout: float = 5.0) -> int:
+        """SIGTERM, then SIGKILL after ``timeout`` s; returns the exit code."""
+        if p.poll() is None:
+            p.send_signal(signal.SIGTERM)
+            try:
+                p.wait(timeout)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait(timeout)
+        return int(p.returncode)
+
+    def stop_all(self) -> None:
+        for _, p, err in reversed(self.procs):
+            self.stop(p)
+            if p.stdout is not None:
+                p.stdout.close()
+            err.close()
+        self.procs.clear()
+
+
+def _read_address(name: str, p: subprocess.Popen[str], err_path: Path, timeout: float) -> str:
+    """The ``HOST:PORT`` a child prints as ``... listening on HOST:PORT...`` on its first line."""
+    assert p.stdout is not None
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        ready, _, _ = select.select([p.stdout], [], [], 0.1)
+        if ready:
+            line = p.stdout.readline()
+            if "listening on " in line:
+                return line.split("listening on ", 1)[1].split()[0].rstrip(",")
+            if line == "":
+                break
+        if p.poll() is not None:
+            break
+    raise ChildError(f"{name} did not start: {_last_line(err_path)}")
+
+
+def _last_line(path: Path) -> str:
+    try:
+        lines = [s for s in path.read_text().splitlines() if s.strip()]
+    except OSError:
+        return "(no stderr)"
+    return lines[-1] if lines else "(no stderr)"
+
+
+@dataclass(frozen=True)
+class Run:
+    """The files of one run."""
+
+    strategy: str
+    folder: Path
+
+    def path(self, name: str) -> Path:
+        return self.folder / name
+
+    def json(self, name: str) -> dict[str, Any]:
+        p = self.path(name)
+        return json.loads(p.read_text()) if p.exists() else {}
+
+
+def run_one(
+    children: Children,
+    strategy: str,
+    *,
+    scenario: str,
+    duration: float,
+    time_scale: float,
+    out: Path,
+    key_file: Path,
+    seed: int | None,
+    rt_priority: int,
+) -> Run:
+    """Remote + relay + local for one strategy; ``nominal`` runs without impairment."""
+    folder = out / strategy
+    folder.mkdir(parents=True, exist_ok=True)
+    run = Run(strategy, folder)
+    common = ["--scenario", scenario, "--time-scale", f"{time_scale:g}"]
+    rt = ["--rt-priority", str(rt_priority)]
+    remote = children.start(
+        "remote",
+        [
+            "remote",
+            *common,
+            *rt,
+            "--strategy",
+            strategy,
+            "--listen",
+            "127.0.0.1:0",
+            "--key-file",
+            str(key_file),
+            "--stats",
+            str(run.path("remote.json")),
+        ],
+        run.path("remote.err"),
+    )
+    remote_addr = _read_address("remote", remote, run.path("remote.err"), 30.0)
+    relay_args = [
+        "relay",
+        *common,
+        "--listen",
+        "127.0.0.1:0",
+        "--to",
+        remote_addr,
+        "--log",
+        str(run.path("relay.jsonl")),
+        "--stats",
+        str(run.path("relay.json")),
+    ]
+    if strategy == "nominal":
+        relay_args.append("--no-impairment")
+    if seed is not None:
+        relay_args += ["--seed", str(seed)]
+    relay = children.start("relay", relay_args, run.path("relay.err"))
+    relay_addr = _read_address("relay", relay, run.path("relay.err"), 30.0)
+    local = children.start(
+        "local",
+        [
+            "local",
+            *common,
+            *rt,
+            "--strategy",
+            strategy,
+            "--remote",
+            relay_addr,
+            "--key-file",
+            str(key_file),
+            "--duration",
+            f"{duration:g}",
+            "--log",
+            str(run.path("log.csv")),
+            "--stats",
+            str(run.path("local.json")),
+            "--trace",
+            str(run.path("trace.csv")),
+            "--fine-log",
+            str(run.path("fine.csv")),
+        ],
+        run.path("local.err"),
+    )
+    try:
+        code = local.wait(duration * time_scale + 120.0)
+    except subprocess.TimeoutExpired:
+        raise ChildError("local did not finish in time") from None
+    if code != 0:
+        raise ChildError(f"local exited {code}: {_last_line(run.path('local.err'))}")
+    for name, p in (("relay", relay), ("remote", remote)):
+        rc = children.stop(p)
+        if rc != 0:
+            raise ChildError(f"{name} exited {rc}: {_last_line(run.path(name + '.err'))}")
+    return run
+
+
+def relay_lr_lost(path: Path) -> dict[int, bool]:
+    """``{k: lost}`` of the measurements, from the relay's decision log (lr seq = k)."""
+    out: dict[int, bool] = {}
+    if not path.exists():
+        return out
+    with open(path) as f:
+        for line in f:
+            rec = json.loads(line)
+            if rec.get("direction") == "lr" and rec.get("copy", 0) == 0:
+                out[int(rec["seq"])] = rec.get("action") == "lost"
+    return out
+
+
+def load_result(run: Run, NT: float) -> SimulationResult:
+    """The run's output at the basic period, with its trace (lr losses from the relay log)."""
+    data = np.loadtxt(run.path("fine.csv"), delimiter=",", skiprows=1, ndmin=2)
+    real = Realisation.read_csv(run.path("trace.csv"))
+    lr = relay_lr_lost(run.path("relay.jsonl"))
+    if lr:
+        lr_lost = np.array([lr.get(k, bool(real.lr_lost[k])) for k in range(len(real))])
+        real = Realisation(lr_lost, real.rl_lost, real.tau)
+    sources: list[str] = []
+    log = run.path("log.csv")
+    if log.exists():
+        with open(log, newline="") as f:
+            sources = [row["source"] for row in csv.DictReader(f)]
+    return SimulationResult(
+        run.strategy, data[:, 0], data[:, 1], data[:, 2], data[:, 3], tuple(sources), real, NT
+    )
+
+
+def _pct(stats: dict[str, Any], key: str, fields: Sequence[str]) -> dict[str, float | None]:
+    d = stats.get(key, {}) or {}
+    return {f: d.get(f) for f in fields}
+
+
+def figures(
+    run: Run,
+    local: dict[str, Any],
+    remote: dict[str, Any],
+) -> dict[str, Any]:
+    """Packets, lateness and compute time of one run, in the summary's format."""
+    plant = remote.get("plants", {}).get(f"{local.get('plant_id')}:{local.get('session')}", {})
+    lp = local.get("packets", {})
+    return {
+        "packets": {
+            "sent_lr": lp.get("sent_lr"),
+            "recv_lr": plant.get("recv_lr"),
+            "sent_rl": plant.get("sent_rl"),
+            "recv_rl": lp.get("recv_rl"),
+        },
+        "lateness_ms": _pct(local, "lateness_ms", ("p50", "p99", "max")),
+        "remote_compute_ms": _pct(remote, "compute_ms", ("p50", "p99")),
+    }
+
+
+def summarise_runs(
+    runs: dict[str, Run], reference: Any, NT: float
+) -> tuple[dict[str, Any], dict[str, SimulationResult]]:
+    """The ``summary.json`` content, and the responses it was computed from."""
+    results = {name: load_result(run, NT) for name, run in runs.items()}
+    n = min(len(r.t) for r in results.values())
+    results = {
+        name: SimulationResult(
+            r.strategy, r.t[:n], r.r[:n], r.y[:n], r.u[:n], r.source, r.realisation, r.NT
+        )
+        for name, r in results.items()
+    }
+    idx = summarise(results, reference)
+    out: dict[str, Any] = {"transport": "udp", "strategies": {}}
+    for name, run in runs.items():
+        entry = {k: idx[name][k] for k in ("J1", "J2", "E", "O")}
+        entry.update(figures(run, run.json("local.json"), run.json("remote.json")))
+        entry["sources"] = run.json("local.json").get("sources")
+        if name == "nominal":
+            out["nominal"] = entry
+        else:
+            out["strategies"][name] = entry
+    out["samples"] = n
+    return out, results
+
+
+@contextmanager
+def _terminate_as_interrupt() -> Iterator[None]:
+    """SIGTERM to the experiment behaves like Ctrl-C, so that children are shut down."""
+
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def run_experiment(
+    strategies: Sequence[str],
+    *,
+    scenario: str,
+    duration: float,
+    time_scale: float,
+    out: Path,
+    seed: int | None = None,
+    rt_priority: int = 0,
+    progress: Any = None,
+) -> tuple[dict[str, Any], dict[str, SimulationResult]]:
+    """Run nominal and ``strategies``; returns the summary and the responses."""
+    out.mkdir(parents=True, exist_ok=True)
+    key_file = out / "link.key"
+    write_key(key_file)
+    names = ["nominal", *[s for s in strategies if s != "nominal"]]
+    runs: dict[str, Run] = {}
+    children = Children()
+    with _terminate_as_interrupt():
+        try:
+            for name in names:
+                runs[name] = run_one(
+                    children,
+                    name,
+                    scenario=scenario,
+                    duration=duration,
+                    time_scale=time_scale,
+                    out=out,
+                    key_file=key_file,
+                    seed=seed,
+                    rt_priority=rt_priority,
+                )
+                children.stop_all()
+                if progress is not None:
+                    progress.update(1)
+        finally:
+            children.stop_all()
+    sc = load_scenario(scenario)
+    return summarise_runs(runs, sc.reference, sc.config.timing.NT)
+
+
+def rt_priority_available() -> int:
+    """10 when this process may use SCHED_FIFO, else 0."""
+    try:
+        param = os.sched_param(10)
+        old = os.sched_getscheduler(0)
+        old_param = os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, param)
+        os.sched_setscheduler(0, old, old_param)
+        return 10
+    except (AttributeError, OSError):
+        return 0
