@@ -254,7 +254,11 @@ class RemoteServer:
                     if len(self.compute) < MAX_SAMPLES:
                         self.compute.append(perf() - t0)
             now = mono()
-            while heap and heap[0][0] <= now:
+            # A bounded batch of expired waits, then back to the socket: measurements that
+            # are already queued must not be declared lost because the server is busy.
+            for _ in range(64):
+                if not heap or heap[0][0] > now:
+                    break
                 _, _, key, k = heapq.heappop(heap)
                 t0 = perf()
                 self.on_deadline(key, k)

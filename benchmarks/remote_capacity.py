@@ -1,0 +1,199 @@
+"""Capacity of one remote process: many plants at NT = 0.2 s on loopback.
+
+Starts ``dualrate remote`` (DI-P, with a key) as a child process and S sender processes
+that together play P plants: each plant sends its measurement every NT at its own phase
+(spread evenly over the period), and counts the control packets that come back. Prints the
+rates in and out, the losses, the remote's compute time per packet, and the achieved rate
+as a ratio of the target rate.
+
+    python benchmarks/remote_capacity.py [--plants 2000] [--senders 2] [--seconds 10]
+
+Loss at the remote = measurements sent that the remote did not receive, or received and
+did not answer at once (an answer built from the measurement, ``measured`` flag set).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import select
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from dualrate.runtime.keys import load_key, write_key
+from dualrate.runtime.protocol import CONTROL, MAX_SIZE, Datagram, encode
+from dualrate.runtime.receiver import Receiver
+
+
+def sender(
+    index: int,
+    plant_ids: list[int],
+    addr: tuple[str, int],
+    key_file: str,
+    NT: float,
+    seconds: float,
+    start: float,
+    out: mp.Queue,
+) -> None:
+    key = load_key(key_file)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
+    sock.connect(addr)
+    sock.setblocking(False)
+    rx = Receiver(key, CONTROL)
+    session = 1000 + index
+    n = len(plant_ids)
+    n_periods = int(seconds / NT)
+    # plant i of this sender sends at start + (k + phase_i) NT
+    phases = [((i * 2 + index) / (2 * n)) % 1.0 for i in range(n)]
+    order = sorted(range(n), key=lambda i: phases[i])
+    sent = measured = estimated = 0
+    late_send = 0.0
+    seq = 0
+
+    def drain() -> None:
+        nonlocal measured, estimated
+        while True:
+            try:
+                data = sock.recv(MAX_SIZE + 1)
+            except (BlockingIOError, ConnectionRefusedError):
+                return
+            d = rx.accept(data)
+            if d is not None:
+                if d.measured:
+                    measured += 1
+                else:
+                    estimated += 1
+
+    for k in range(n_periods):
+        for i in order:
+            due = start + (k + phases[i]) * NT
+            while True:
+                rem = due - time.monotonic()
+                if rem <= 0:
+                    break
+                r, _, _ = select.select([sock], [], [], rem)
+                if r:
+                    drain()
+            late_send = max(late_send, -rem)
+            d = Datagram.measurement(
+                plant_id=plant_ids[i],
+                session=session,
+                seq=seq,
+                k=k,
+                sent_at=time.monotonic(),
+                y=0.01,
+                x=(0.01, 0.0),
+                u_last=0.0,
+            )
+            seq += 1
+            try:
+                sock.send(encode(d, key))
+                sent += 1
+            except BlockingIOError:
+                pass
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:
+        r, _, _ = select.select([sock], [], [], 0.05)
+        if r:
+            drain()
+    out.put(
+        {
+            "sent": sent,
+            "measured": measured,
+            "estimated": estimated,
+            "max_send_late_ms": late_send * 1e3,
+        }
+    )
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--plants", type=int, default=2000)
+    ap.add_argument("--senders", type=int, default=2)
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--NT", type=float, default=0.2)
+    ap.add_argument("--rt-priority", type=int, default=0)
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="dualrate-capacity-"))
+    key_file = tmp / "link.key"
+    write_key(key_file)
+    stats = tmp / "remote.json"
+    remote = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "dualrate.cli",
+            "remote",
+            "--strategy",
+            "di-p",
+            "--listen",
+            "127.0.0.1:0",
+            "--key-file",
+            str(key_file),
+            "--stats",
+            str(stats),
+            "--rt-priority",
+            str(args.rt_priority),
+            "--max-wall",
+            str(args.seconds + 120),
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert remote.stdout is not None
+        line = remote.stdout.readline()
+        host, port = line.split("listening on ")[1].split()[0].split(":")
+        addr = (host, int(port))
+        ids = list(range(1, args.plants + 1))
+        groups = [ids[i :: args.senders] for i in range(args.senders)]
+        q: mp.Queue = mp.Queue()
+        start = time.monotonic() + 1.0
+        procs = [
+            mp.Process(
+                target=sender, args=(i, g, addr, str(key_file), args.NT, args.seconds, start, q)
+            )
+            for i, g in enumerate(groups)
+        ]
+        for p in procs:
+            p.start()
+        res = [q.get(timeout=args.seconds + 60) for _ in procs]
+        for p in procs:
+            p.join(10)
+    finally:
+        remote.terminate()
+        remote.wait(10)
+    st = json.loads(stats.read_text())
+    sent = sum(r["sent"] for r in res)
+    measured = sum(r["measured"] for r in res)
+    estimated = sum(r["estimated"] for r in res)
+    dur = int(args.seconds / args.NT) * args.NT
+    target = args.plants / args.NT
+    pk = st["packets"]
+    print(f"plants {args.plants} at NT = {args.NT:g} s over {dur:g} s, {args.senders} senders")
+    print(f"target rate             {target:10.0f} packets/s in and out")
+    print(f"measurements sent       {sent:10d}  ({sent / dur:8.0f}/s)")
+    print(f"remote received         {pk['recv_lr']:10d}  ({pk['recv_lr'] / dur:8.0f}/s)")
+    print(f"answers at once (meas.) {measured:10d}  ({measured / dur:8.0f}/s)")
+    print(f"estimated (timeouts)    {estimated:10d}")
+    print(
+        f"lost at the remote      {sent - measured:10d}  ({(sent - measured) / max(sent, 1):.4%})"
+    )
+    print(
+        f"remote compute per packet ms: p50 {st['compute_ms']['p50']}, "
+        f"p99 {st['compute_ms']['p99']}, max {st['compute_ms']['max']}"
+    )
+    print(f"sender max lateness ms: {max(r['max_send_late_ms'] for r in res):.2f}")
+    print(f"achieved / target rate: {measured / dur / target:.4f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
