@@ -1,0 +1,224 @@
+"""Runtime pieces without sockets or the wall clock: keys, receive path, plant, remote logic."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from dualrate.errors import InputError
+from dualrate.runtime.clock import ScaledClock
+from dualrate.runtime.keys import load_key, write_key
+from dualrate.runtime.netaddr import parse_addr
+from dualrate.runtime.plant_io import SimulatedPlant, trajectory
+from dualrate.runtime.protocol import CONTROL, MEASUREMENT, Datagram, decode, encode
+from dualrate.runtime.receiver import Receiver
+from dualrate.runtime.remote import RemoteServer
+from dualrate.scenarios import load_scenario
+from dualrate.strategies import get
+
+KEY = bytes(range(32))
+
+
+# -- keys ------------------------------------------------------------------------------
+
+
+def test_key_file_raw_and_hex_give_the_same_key(tmp_path) -> None:
+    (tmp_path / "raw").write_bytes(KEY)
+    (tmp_path / "hex").write_text(KEY.hex() + "\n")
+    assert load_key(tmp_path / "raw") == KEY
+    assert load_key(tmp_path / "hex") == KEY
+
+
+@pytest.mark.parametrize("content", [b"", b"short", KEY[:31], b"zz" * 32])
+def test_bad_key_file_is_an_input_error(tmp_path, content: bytes) -> None:
+    (tmp_path / "k").write_bytes(content)
+    with pytest.raises(InputError, match="--key-file"):
+        load_key(tmp_path / "k")
+
+
+def test_missing_key_file_is_an_input_error(tmp_path) -> None:
+    with pytest.raises(InputError, match="--key-file"):
+        load_key(tmp_path / "absent")
+
+
+def test_written_key_round_trips_and_is_private(tmp_path) -> None:
+    key = write_key(tmp_path / "k")
+    assert load_key(tmp_path / "k") == key
+    assert (tmp_path / "k").stat().st_mode & 0o077 == 0
+
+
+# -- addresses, clock ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "text", ["nonsense", "127.0.0.1", ":80", "127.0.0.1:http", "1.2.3.4:70000"]
+)
+def test_bad_address_is_an_input_error(text: str) -> None:
+    with pytest.raises(InputError, match="--remote: address"):
+        parse_addr(text, "--remote")
+
+
+def test_scaled_clock_maps_scenario_time_both_ways() -> None:
+    wall = [10.0]
+    c = ScaledClock(0.25, start=10.0, mono=lambda: wall[0])
+    wall[0] = 10.5
+    assert_allclose(c.now(), 2.0, rtol=1e-12)
+    assert_allclose(c.deadline(c.now()), 10.5, rtol=1e-12)
+    assert_allclose(c.to_scenario(11.0), 4.0, rtol=1e-12)
+
+
+# -- receive path ----------------------------------------------------------------------
+
+
+def _control(plant_id: int = 1, k: int = 0) -> Datagram:
+    return Datagram.control(
+        plant_id=plant_id, session=9, seq=0, k=k, sent_at=0.0, u_pi=(0.1, 0.2), measured=True
+    )
+
+
+def test_receiver_counts_each_refusal_by_reason() -> None:
+    rx = Receiver(KEY, CONTROL, plant_id=1)
+    good = encode(_control(), KEY)
+    assert rx.accept(good) is not None
+    rx.accept(good[:-1] + bytes([good[-1] ^ 1]))  # tag
+    rx.accept(encode(_control(), None))  # insecure packet on a keyed link
+    rx.accept(encode(_control(plant_id=2), KEY))  # another plant's packet
+    rx.accept(b"\x00" * 10)  # size
+    assert rx.accepted == 1
+    assert dict(rx.rejected) == {"tag": 1, "insecure": 1, "unexpected": 1, "size": 1}
+
+
+# -- simulated plant -------------------------------------------------------------------
+
+
+def test_simulated_plant_is_exact_over_irregular_intervals() -> None:
+    sc = load_scenario("paper")
+    plant = sc.plant()
+    rng = np.random.default_rng(3)
+    times = np.cumsum(rng.uniform(0.001, 0.15, 40))
+    us = rng.uniform(-0.5, 0.5, 40)
+    sim = SimulatedPlant(plant)
+    x = np.zeros(plant.order)
+    t_prev, u_prev = 0.0, 0.0
+    for t, u in zip(times, us, strict=True):
+        sim.write(float(u), float(t))
+        d = plant.discretise(float(t - t_prev))  # python-control's ZOH, the reference
+        x = d.step(x, float(plant.actuate(u_prev)))
+        t_prev, u_prev = float(t), float(u)
+    y, xs = sim.read(float(times[-1]))
+    # the plant rounds each interval to the nanosecond: relative errors of order 1e-8 remain
+    assert_allclose(xs, x, rtol=1e-7, atol=1e-12)
+
+
+def test_trajectory_rebuilds_what_the_plant_did() -> None:
+    sc = load_scenario("experiment")  # with the dead zone
+    plant = sc.plant()
+    sim = SimulatedPlant(plant)
+    events = [(0.0, 0.3), (0.1037, -0.2), (0.25, 0.05), (0.4, 0.5)]
+    for t, u in events:
+        sim.write(u, t)
+    y_end = sim.read(0.6)[0]
+    y, u = trajectory(plant, events, [0.0, 0.1037, 0.3, 0.6])
+    assert_allclose(y[-1], y_end, rtol=1e-12)
+    assert u.tolist() == [0.3, -0.2, 0.05, 0.5]
+
+
+# -- remote logic (fake socket, explicit arrival times) ----------------------------------
+
+
+class FakeSocket:
+    def __init__(self) -> None:
+        self.sent: list[tuple[bytes, object]] = []
+
+    def sendto(self, data: bytes, addr: object) -> int:
+        self.sent.append((data, addr))
+        return len(data)
+
+    def setblocking(self, flag: bool) -> None:  # pragma: no cover - not used here
+        pass
+
+
+def _server(strategy: str = "di-p") -> tuple[RemoteServer, FakeSocket]:
+    sc = load_scenario("paper")
+    sock = FakeSocket()
+    srv = RemoteServer(
+        sc.config,
+        sc.model,
+        get(strategy),
+        sc.reference,
+        sock,
+        KEY,
+        wait_lr=0.08,  # type: ignore[arg-type]
+    )
+    return srv, sock
+
+
+def _meas(k: int, plant_id: int = 5, session: int = 77) -> bytes:
+    d = Datagram.measurement(
+        plant_id=plant_id,
+        session=session,
+        seq=k,
+        k=k,
+        sent_at=0.0,
+        y=0.001 * k,
+        x=(0.001 * k, 0.0),
+        u_last=0.0,
+    )
+    return encode(d, KEY)
+
+
+def test_remote_answers_at_once_to_the_sender() -> None:
+    srv, sock = _server()
+    srv.on_datagram(_meas(0), ("127.0.0.1", 4000), arrival=100.0)
+    assert len(sock.sent) == 1
+    data, addr = sock.sent[0]
+    d = decode(data, KEY)
+    assert (d.kind, d.plant_id, d.k, d.measured, addr) == (CONTROL, 5, 0, True, ("127.0.0.1", 4000))
+    assert len(d.u_pi) == srv.config.horizon + 1
+
+
+def test_remote_sends_the_estimated_packet_when_the_wait_expires() -> None:
+    srv, sock = _server()
+    srv.on_datagram(_meas(0), ("127.0.0.1", 4000), arrival=100.0)
+    (deadline, _, key, k) = srv._heap[0]
+    assert k == 1
+    assert_allclose(deadline, 100.0 + srv.period + srv.wait, rtol=1e-12)
+    srv.on_deadline(key, k)
+    d = decode(sock.sent[-1][0], KEY)
+    assert (d.k, d.measured) == (1, False)
+    # the measurement of period 1 arriving after that is stale: no second answer
+    srv.on_datagram(_meas(1), ("127.0.0.1", 4000), arrival=100.0 + srv.period + srv.wait + 0.01)
+    assert len(sock.sent) == 2
+    assert srv.plants[key].stale == 1
+
+
+def test_remote_keeps_plants_and_sessions_apart() -> None:
+    srv, sock = _server()
+    srv.on_datagram(_meas(0, plant_id=1), ("127.0.0.1", 4001), arrival=0.0)
+    srv.on_datagram(_meas(0, plant_id=2), ("127.0.0.1", 4002), arrival=0.0)
+    srv.on_datagram(_meas(0, plant_id=1, session=78), ("127.0.0.1", 4003), arrival=0.0)
+    assert len(srv.plants) == 3
+    assert [a for _, a in sock.sent] == [("127.0.0.1", p) for p in (4001, 4002, 4003)]
+
+
+def test_remote_packets_equal_the_sans_io_controller() -> None:
+    """The server adds I/O only: its packets are the RemoteController's, bit for bit."""
+    from dualrate.messages import Measurement
+    from dualrate.nodes import RemoteController
+
+    sc = load_scenario("paper")
+    srv, sock = _server("dd-p")
+    ref = RemoteController(sc.config, sc.model, "dd", sc.reference, prediction=True)
+    ref.on_measurement(Measurement(k=-1, y=0.0, x=(0.0, 0.0)))
+    for k in range(5):
+        srv.on_datagram(_meas(k), ("127.0.0.1", 4000), arrival=0.2 * k)
+        want = ref.on_measurement(Measurement(k=k, y=0.001 * k, x=(0.001 * k, 0.0)))
+        assert decode(sock.sent[-1][0], KEY).u_pi == want.u_pi
+
+
+def test_measurement_kind_is_expected_at_the_remote() -> None:
+    srv, sock = _server()
+    srv.on_datagram(encode(_control(), KEY), ("127.0.0.1", 4000), arrival=0.0)
+    assert sock.sent == [] and srv.receiver.rejected["unexpected"] == 1
+    assert srv.receiver.kind == MEASUREMENT
