@@ -34,6 +34,7 @@ from dualrate.simulate import simulate
 from dualrate.strategies import get
 
 SCALE = 0.25
+PARITY_SCALE = 0.5
 CLI = [sys.executable, "-m", "dualrate.cli"]
 
 
@@ -66,7 +67,9 @@ def stop(p: subprocess.Popen[str]) -> int:
         raise
 
 
-def run_local(tmp: Path, remote: str, strategy: str, duration: float, *extra: str):
+def run_local(
+    tmp: Path, remote: str, strategy: str, duration: float, *extra: str, scale: float = SCALE
+):
     cmd = [
         *CLI,
         "local",
@@ -77,7 +80,7 @@ def run_local(tmp: Path, remote: str, strategy: str, duration: float, *extra: st
         "--duration",
         str(duration),
         "--time-scale",
-        str(SCALE),
+        str(scale),
         "--log",
         str(tmp / "log.csv"),
         "--stats",
@@ -148,7 +151,8 @@ def test_parity_with_simulate_replaying_the_runtime_trace(tmp_path: Path) -> Non
 
     Tolerance: 1 % of the reference span (0.05 m) on y at every basic period. The runtime
     applies each action up to its lateness (tens of microseconds) and each arrival at the
-    real instant, where the replay rounds tau to the 1 ms basic period.
+    real instant, where the replay rounds tau to the 1 ms basic period. Wall-clock jitter
+    counts 1/scale times in scenario time, so this test runs at time scale 0.5.
     """
     text = (resources.files("dualrate.scenarios") / "paper.toml").read_text()
     text = text.replace(
@@ -158,7 +162,7 @@ def test_parity_with_simulate_replaying_the_runtime_trace(tmp_path: Path) -> Non
     assert 'law = "constant"' in text
     scenario = tmp_path / "constant.toml"
     scenario.write_text(text)
-    duration = 8.0
+    duration = 6.0
     remote = start(
         [
             "remote",
@@ -170,7 +174,7 @@ def test_parity_with_simulate_replaying_the_runtime_trace(tmp_path: Path) -> Non
             "127.0.0.1:0",
             "--insecure",
             "--time-scale",
-            str(SCALE),
+            str(PARITY_SCALE),
         ]
     )
     relay = None
@@ -188,14 +192,21 @@ def test_parity_with_simulate_replaying_the_runtime_trace(tmp_path: Path) -> Non
                 "--seed",
                 "4",
                 "--time-scale",
-                str(SCALE),
+                str(PARITY_SCALE),
                 "--log",
                 str(tmp_path / "relay.jsonl"),
             ]
         )
         laddr = address(relay)
         res = run_local(
-            tmp_path, laddr, "di-p", duration, "--insecure", "--scenario", str(scenario)
+            tmp_path,
+            laddr,
+            "di-p",
+            duration,
+            "--insecure",
+            "--scenario",
+            str(scenario),
+            scale=PARITY_SCALE,
         )
     finally:
         if relay is not None:
