@@ -25,8 +25,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
-import numpy as np
-
 from dualrate.config import ControllerConfig
 from dualrate.plant import FloatArray, Plant, Segments
 
@@ -93,32 +91,41 @@ class Predictor:
         self._pd_wait = config.pd(config.wait_dd)
         self._n_mode = tm.steps(config.tau_mode)
         self._n_wait = tm.steps(config.wait_dd)
+        # The same matrices as nested tuples of floats: for the 2-3 states of these plants,
+        # plain float arithmetic is several times faster than numpy's per-call overhead.
+        self._fA = _rows(self._fast.A)
+        self._fb = tuple(float(v) for v in self._fast.B[:, 0])
+        self._fC = tuple(float(v) for v in self._fast.C[0])
+        self._sA = [_rows(a) for a in self._seg.Apow]
+        self._sG = [tuple(float(v) for v in g) for g in self._seg.Gam]
+        self._N, self._L, self._LN = tm.N, tm.L, tm.steps_per_period
 
-    def _period_di(self, x: FloatArray, u_pi: float, u_pi_prev: float) -> tuple[FloatArray, float]:
-        A, b = self._fast.A, self._fast.B[:, 0]
+    def _period_di(
+        self, x: tuple[float, ...], u_pi: float, u_pi_prev: float
+    ) -> tuple[tuple[float, ...], float]:
+        A, b = self._fA, self._fb
         a = 0.0
-        for j in range(self.config.timing.N):
+        for j in range(self._N):
             a = self._pd.slot(j, u_pi, u_pi_prev)
-            x = A @ x + b * float(self._actuate(a))
+            x = _affine(A, x, b, float(self._actuate(a)))
         return x, a
 
     def _period_dd(
-        self, x: FloatArray, u_pi: float, u_pi_prev: float, u_held: float, first: bool
-    ) -> tuple[FloatArray, float]:
-        tm = self.config.timing
+        self, x: tuple[float, ...], u_pi: float, u_pi_prev: float, u_held: float, first: bool
+    ) -> tuple[tuple[float, ...], float]:
+        L, LN = self._L, self._LN
         pd, n_hold = (self._pd_mode, self._n_mode) if first else (self._pd_wait, self._n_wait)
-        seg = self._seg
         # [0, tau): the held action; then slot j from max(jL, n_hold) to (j+1)L.
-        n = min(n_hold, tm.steps_per_period)
+        n = min(n_hold, LN)
         if n > 0:
-            x = seg.Apow[n] @ x + seg.Gam[n] * float(self._actuate(u_held))
+            x = _affine(self._sA[n], x, self._sG[n], float(self._actuate(u_held)))
         a = u_held
-        for j in range(tm.N):
-            lo, hi = max(j * tm.L, n_hold), (j + 1) * tm.L
+        for j in range(self._N):
+            lo, hi = max(j * L, n_hold), (j + 1) * L
             if hi <= lo:
                 continue
             a = pd.slot(j, u_pi, u_pi_prev)
-            x = seg.Apow[hi - lo] @ x + seg.Gam[hi - lo] * float(self._actuate(a))
+            x = _affine(self._sA[hi - lo], x, self._sG[hi - lo], float(self._actuate(a)))
         return x, a
 
     def predict(
@@ -155,7 +162,7 @@ class Predictor:
         if len(references) < H + 1:
             raise ValueError("references: need r_k .. r_{k+H}")
         alpha = self.config.pi.alpha
-        xs = np.asarray(x, dtype=float)
+        xs = tuple(float(v) for v in x)
         out_u, out_y, out_x, out_h = [], [], [], []
         cur, prev, err, held = u_pi, u_pi_prev, e, u_held
         for i in range(1, H + 1):
@@ -163,12 +170,30 @@ class Predictor:
                 xs, held = self._period_di(xs, cur, prev)
             else:
                 xs, held = self._period_dd(xs, cur, prev, held, first=i == 1)
-            y_next = float(self._fast.C[0] @ xs)
+            y_next = _dot(self._fC, xs)
             e_next = references[i] - y_next
             u_next = cur + e_next - alpha * err  # (3.23)
             out_u.append(u_next)
             out_y.append(y_next)
-            out_x.append(tuple(float(v) for v in xs))
+            out_x.append(xs)
             out_h.append(held)
             prev, cur, err = cur, u_next, e_next
         return Prediction(k, tuple(out_u), tuple(out_y), tuple(out_x), tuple(out_h))
+
+
+def _rows(M: FloatArray) -> tuple[tuple[float, ...], ...]:
+    return tuple(tuple(float(v) for v in row) for row in M)
+
+
+def _dot(a: tuple[float, ...], x: tuple[float, ...]) -> float:
+    acc = 0.0
+    for ai, xi in zip(a, x, strict=True):
+        acc += ai * xi
+    return acc
+
+
+def _affine(
+    A: tuple[tuple[float, ...], ...], x: tuple[float, ...], b: tuple[float, ...], u: float
+) -> tuple[float, ...]:
+    """``A x + b u`` on tuples."""
+    return tuple(_dot(row, x) + bi * u for row, bi in zip(A, b, strict=True))
