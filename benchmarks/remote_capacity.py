@@ -8,8 +8,11 @@ as a ratio of the target rate.
 
     python benchmarks/remote_capacity.py [--plants 2000] [--senders 2] [--seconds 10]
 
-Loss at the remote = measurements sent that the remote did not receive, or received and
-did not answer at once (an answer built from the measurement, ``measured`` flag set).
+Loss at the remote = measurements sent that the remote never read, or read in time and did
+not answer at once (an answer built from the measurement, ``measured`` flag set). A
+measurement that a sender sent later than the remote's waiting time is counted apart
+(stale): the remote has already sent that period's estimated packet. ``--rt-priority P``
+runs the remote and the senders under SCHED_FIFO.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ from pathlib import Path
 
 from dualrate.runtime.keys import load_key, write_key
 from dualrate.runtime.protocol import CONTROL, MAX_SIZE, Datagram, encode
+from dualrate.runtime.realtime import enter_realtime
 from dualrate.runtime.receiver import Receiver
 
 
@@ -39,7 +43,9 @@ def sender(
     seconds: float,
     start: float,
     out: mp.Queue,
+    rt_priority: int,
 ) -> None:
+    enter_realtime(rt_priority)
     key = load_key(key_file)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
@@ -158,7 +164,8 @@ def main() -> int:
         start = time.monotonic() + 1.0
         procs = [
             mp.Process(
-                target=sender, args=(i, g, addr, str(key_file), args.NT, args.seconds, start, q)
+                target=sender,
+                args=(i, g, addr, str(key_file), args.NT, args.seconds, start, q, args.rt_priority),
             )
             for i, g in enumerate(groups)
         ]
@@ -182,10 +189,14 @@ def main() -> int:
     print(f"measurements sent       {sent:10d}  ({sent / dur:8.0f}/s)")
     print(f"remote received         {pk['recv_lr']:10d}  ({pk['recv_lr'] / dur:8.0f}/s)")
     print(f"answers at once (meas.) {measured:10d}  ({measured / dur:8.0f}/s)")
-    print(f"estimated (timeouts)    {estimated:10d}")
     print(
-        f"lost at the remote      {sent - measured:10d}  ({(sent - measured) / max(sent, 1):.4%})"
+        f"estimated (timeouts)    {estimated:10d}  (periods without a measurement: after the end)"
     )
+    stale = pk["stale_lr"]
+    print(f"lost before the remote  {sent - pk['recv_lr']:10d}  (sent, never read by the remote)")
+    print(f"stale (after tau^lr_max){stale:10d}  (sent late by a sender; answered by estimate)")
+    unanswered = pk["recv_lr"] - stale - measured
+    print(f"read in time, unanswered{unanswered:10d}  ({unanswered / max(sent, 1):.4%})")
     print(
         f"remote compute per packet ms: p50 {st['compute_ms']['p50']}, "
         f"p99 {st['compute_ms']['p99']}, max {st['compute_ms']['max']}"
