@@ -189,9 +189,7 @@ def main() -> int:
     print(f"measurements sent       {sent:10d}  ({sent / dur:8.0f}/s)")
     print(f"remote received         {pk['recv_lr']:10d}  ({pk['recv_lr'] / dur:8.0f}/s)")
     print(f"answers at once (meas.) {measured:10d}  ({measured / dur:8.0f}/s)")
-    print(
-        f"estimated (timeouts)    {estimated:10d}  (periods without a measurement: after the end)"
-    )
+    print(f"estimated (timeouts)    {estimated:10d}  (no timely measurement; incl. after the end)")
     stale = pk["stale_lr"]
     print(f"lost before the remote  {sent - pk['recv_lr']:10d}  (sent, never read by the remote)")
     print(f"stale (after tau^lr_max){stale:10d}  (sent late by a sender; answered by estimate)")
