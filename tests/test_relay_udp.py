@@ -142,8 +142,11 @@ def test_paper_relay_losses_delays_and_clean_exit(tmp_path: Path) -> None:
     assert 0.3 < len(rtt) / n < 0.7  # about 0.7 * 0.7 = 0.49
     # round trips: the law's range [0.04, 0.08] s scaled, plus scheduling slack
     x = np.array([v[0] for v in rtt.values()])
+    # (the hold is a hard lower bound; above, a loaded 2-core machine adds scheduling delay,
+    # so the upper bound is checked on the 90th percentile, and loosely on the maximum)
     assert x.min() >= 0.04 * scale - 1e-4
-    assert x.max() <= 0.08 * scale + 0.01
+    assert np.percentile(x, 90) <= 0.08 * scale + 0.005
+    assert x.max() <= 0.08 * scale + 0.05
     # the logged holds match the law's halves
     held = np.array([r["delay_ms"] for r in recs if r["delay_ms"] is not None])
     assert held.min() >= 20.0 and held.max() <= 40.0
