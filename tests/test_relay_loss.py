@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from dualrate.network.loss import Bernoulli, GilbertElliott, cap_runs
@@ -87,3 +89,37 @@ def test_bernoulli_stream_matches_network_realisation() -> None:
 def test_ge_rejects_bad_parameters(kw: dict[str, float]) -> None:
     with pytest.raises(ValueError):
         GilbertElliott(**kw)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    p=st.floats(0.0, 1.0),
+    r=st.floats(0.01, 1.0),
+    h=st.floats(0.0, 1.0),
+    k=st.floats(0.0, 1.0),
+    cap=st.one_of(st.none(), st.integers(0, 5)),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_ge_stream_equals_sample_and_cap_holds(
+    p: float, r: float, h: float, k: float, cap: int | None, seed: int
+) -> None:
+    if h == 0 and k == 0:
+        return  # rejected by the model (tested above)
+    ge = GilbertElliott(p, r, h, k, cap)
+    lost = ge.sample(np.random.default_rng(seed), 300)
+    s, rng = ge.stream(), np.random.default_rng(seed)
+    np.testing.assert_array_equal([s.lost(rng) for _ in range(300)], lost)
+    if cap is not None:
+        assert (runs(lost).max() if lost.any() else 0) <= cap
+
+
+def test_a_loss_model_without_a_stream_is_rejected_by_the_impairment() -> None:
+    from dualrate.network.loss.base import LossModel
+    from dualrate.runtime.impairment import Impairment
+
+    class Batch(LossModel):
+        def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+            return np.zeros(n, dtype=bool)
+
+    with pytest.raises(ValueError, match="no per-packet form"):
+        Impairment(loss=Batch())

@@ -90,7 +90,12 @@ class Impairment:
         if self.reorder > 0 and self.reorder_gap == 0:
             raise ValueError("reorder_gap: must be positive when reorder > 0")
         if self.loss is not None:
-            self.loss.stream()  # raises NotImplementedError for a model without a stream
+            try:
+                self.loss.stream()
+            except NotImplementedError:
+                raise ValueError(
+                    f"loss: {type(self.loss).__name__} has no per-packet form"
+                ) from None
 
     @classmethod
     def none(cls) -> Impairment:
