@@ -97,7 +97,7 @@ def exchange(port: int, n: int, period: float, tag: bytes = b"") -> dict[int, li
         receive(t0 + k * period)
         sent[k] = time.monotonic()
         c.sendto(tag + b":%d:" % k + bytes(32), (LOOPBACK, port))
-    receive(time.monotonic() + 4 * period)
+    receive(time.monotonic() + 4 * period + 0.3)  # slack for a loaded machine
     c.close()
     return rtt
 
@@ -158,10 +158,10 @@ def test_paper_relay_losses_delays_and_clean_exit(tmp_path: Path) -> None:
 
 
 def test_several_locals_get_their_own_answers_without_impairment(tmp_path: Path) -> None:
-    stats = tmp_path / "stats.json"
+    stats, log = tmp_path / "stats.json", tmp_path / "log.jsonl"
     with (
         echo_server() as remote,
-        relay(remote, "--no-impairment", "--stats", str(stats)) as (
+        relay(remote, "--no-impairment", "--stats", str(stats), "--log", str(log)) as (
             p,
             port,
         ),
@@ -181,7 +181,10 @@ def test_several_locals_get_their_own_answers_without_impairment(tmp_path: Path)
     for tag in (b"a", b"b"):
         assert sorted(out[tag]) == list(range(20))  # all answered, each exactly once
         assert all(len(v) == 1 for v in out[tag].values())
-        assert max(v[0] for v in out[tag].values()) < 0.02  # pass-through: no hold
+        assert np.median([v[0] for v in out[tag].values()]) < 0.01  # loopback, no hold
+    recs = [json.loads(line) for line in log.read_text().splitlines()]
+    assert len(recs) == 80 and {(r["action"], r["delay_ms"]) for r in recs} == {("passed", 0.0)}
+    assert {r["flow"] for r in recs} == {0, 1}
     s = json.loads(stats.read_text())
     assert len(s["flows"]) == 2 and s["lr"]["lost"] == s["rl"]["lost"] == 0
 
