@@ -209,9 +209,8 @@ def test_parity_with_simulate_replaying_the_runtime_trace(tmp_path: Path) -> Non
             scale=PARITY_SCALE,
         )
     finally:
-        if relay is not None:
-            stop(relay)
-        stop(remote)
+        codes = [stop(relay) if relay is not None else None, stop(remote)]
+    assert codes == [0, 0], "relay and remote exit 0 on SIGTERM"
     assert res.returncode == 0, res.stderr
     trace = Realisation.read_csv(tmp_path / "log.trace.csv")
     lr = relay_lr_lost(tmp_path / "relay.jsonl")
