@@ -121,10 +121,16 @@ def run(args: argparse.Namespace) -> int:
     stats = dict(report.stats, remote=f"{addr[0]}:{addr[1]}", scenario=sc.name, scheduler=sched)
     Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n")
     if not report.stats["remote_answered"] and report.records:
+        refused = report.stats["receiver"]["rejected"]
+        why = (
+            f" ({sum(refused.values())} datagrams refused: {', '.join(sorted(refused))})"
+            if refused
+            else ""
+        )
         raise InputError(
             "--remote",
             "address",
-            f"{addr[0]}:{addr[1]}: no control packet arrived in {len(report.records)} periods; "
-            "the actuator ran on its fallback all along",
+            f"{addr[0]}:{addr[1]}: no control packet arrived in {len(report.records)} periods"
+            f"{why}; the actuator ran on its fallback all along",
         )
     return 0
