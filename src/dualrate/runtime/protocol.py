@@ -147,7 +147,7 @@ class Datagram:
 
 def tag(key: bytes, data: bytes) -> bytes:
     """HMAC-SHA256 of ``data`` truncated to :data:`TAG_SIZE` bytes."""
-    return hmac.new(key, data, sha256).digest()[:TAG_SIZE]
+    return hmac.digest(key, data, sha256)[:TAG_SIZE]  # one-shot C path, same value
 
 
 def encode(d: Datagram, key: bytes | None) -> bytes:
