@@ -12,7 +12,7 @@ Loss at the remote = measurements sent that the remote never read, or read in ti
 not answer at once (an answer built from the measurement, ``measured`` flag set). A
 measurement that a sender sent later than the remote's waiting time is counted apart
 (stale): the remote has already sent that period's estimated packet. ``--rt-priority P``
-runs the remote and the senders under SCHED_FIFO.
+runs the remote under SCHED_FIFO at P and the senders at P - 5.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ def sender(
     out: mp.Queue,
     rt_priority: int,
 ) -> None:
-    enter_realtime(rt_priority)
+    enter_realtime(max(0, rt_priority - 5))  # below the remote: it must not wait for us
     key = load_key(key_file)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)

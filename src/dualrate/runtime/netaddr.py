@@ -34,9 +34,8 @@ def parse_addr(text: str, option: str) -> tuple[str, int]:
 def bind_udp(addr: tuple[str, int], option: str) -> socket.socket:
     """A UDP socket bound to ``addr``; :class:`InputError` if the port is in use."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    _big_buffers(sock)
     try:
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
         sock.bind(addr)
     except OSError as exc:
         sock.close()
@@ -44,6 +43,29 @@ def bind_udp(addr: tuple[str, int], option: str) -> socket.socket:
             raise InputError(option, "port", f"{addr[0]}:{addr[1]} is already in use") from None
         raise InputError(option, "address", f"{addr[0]}:{addr[1]}: {exc.strerror}") from None
     return sock
+
+
+def _big_buffers(sock: socket.socket, size: int = 8 << 20) -> None:
+    """Socket buffers of ``size`` bytes, beyond ``net.core.rmem_max`` where allowed.
+
+    A server that stalls for some tens of milliseconds (another process, an interrupt)
+    must not drop the datagrams that queue meanwhile: 8 MiB holds about a second at
+    10,000 datagrams per second. ``SO_RCVBUFFORCE`` needs ``CAP_NET_ADMIN``; without it the
+    kernel caps the plain option at its limit.
+    """
+    for force, plain in (
+        (getattr(socket, "SO_RCVBUFFORCE", None), socket.SO_RCVBUF),
+        (getattr(socket, "SO_SNDBUFFORCE", None), socket.SO_SNDBUF),
+    ):
+        try:
+            if force is None:
+                raise OSError
+            sock.setsockopt(socket.SOL_SOCKET, force, size)
+        except OSError:
+            try:
+                sock.setsockopt(socket.SOL_SOCKET, plain, size)
+            except OSError:
+                pass
 
 
 def connect_udp(addr: tuple[str, int], option: str) -> socket.socket:
