@@ -145,6 +145,9 @@ class Scenario:
     reference : callable
     choices : dict
         The free-text notes of the file's ``[choices]`` table: what the paper leaves open.
+    reference_y : callable or None
+        Optional ``[reference_y]``: the reference of a second axis (Figure 12's Y axis),
+        driven through the same model and network; ``None`` when the file has none.
     """
 
     name: str
@@ -158,6 +161,7 @@ class Scenario:
     network: NetworkModel
     reference: Reference
     choices: dict[str, str] = field(default_factory=dict)
+    reference_y: Reference | None = None
 
     def plant(self, q: float | None = None, r: float | None = None) -> Plant:
         """The real plant, with the scenario's mismatch unless ``q``/``r`` are given."""
@@ -359,6 +363,11 @@ def _parse(file: str, data: dict[str, Any]) -> Scenario:
     assert rs is not None
     reference = _reference(rs)
     rs.done()
+    reference_y: Reference | None = None
+    rys = top.section("reference_y", required=False)
+    if rys is not None:
+        reference_y = _reference(rys)
+        rys.done()
 
     choices: dict[str, str] = {}
     ch = top.section("choices", required=False)
@@ -367,7 +376,18 @@ def _parse(file: str, data: dict[str, Any]) -> Scenario:
             choices[key] = ch.string(key)
     top.done()
     return Scenario(
-        name, description, file, duration, seed, config, model, (q, r), network, reference, choices
+        name,
+        description,
+        file,
+        duration,
+        seed,
+        config,
+        model,
+        (q, r),
+        network,
+        reference,
+        choices,
+        reference_y,
     )
 
 

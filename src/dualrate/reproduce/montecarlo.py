@@ -1,0 +1,254 @@
+"""Monte Carlo over network realisations, on a process pool.
+
+One *job* is one seed: the scenario's network (or a variant of it) is realised with that
+seed and every requested strategy runs on that same realisation. Its summary, the
+paper's indexes of each strategy against nominal and DD-NP, is all that comes back to
+the parent process, so jobs are cheap to ship.
+
+The runner sits behind :func:`run_seeds` (one configuration) and :func:`run_jobs` (any
+mix of configurations in one pool), so a faster engine can be swapped in later without
+touching the tables.
+
+Examples
+--------
+>>> from dualrate.scenarios import load_scenario
+>>> sc = load_scenario("paper")
+>>> out = run_seeds(sc, [1], ("dd-np", "di-p"), duration=4.0, workers=1)
+>>> sorted(out[0])
+['dd-np', 'di-p', 'nominal']
+>>> out[0]["dd-np"]["J1"]
+0.0
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from dualrate.config import ControllerConfig
+from dualrate.network.loss import Bernoulli
+from dualrate.network.model import NetworkModel
+from dualrate.scenarios import Scenario
+from dualrate.simulate import SimulationResult, simulate
+from dualrate.simulate.reference import System
+from dualrate.summary import summarise
+
+Summary = dict[str, dict[str, float | None]]
+"""Per strategy: ``{E, O, J1, J2, IAE, overshoot_pct, settling_s}`` (see :func:`summarise`)."""
+
+PERCENTILES = (5, 25, 50, 75, 95)
+"""Percentiles reported for a Monte Carlo band."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """One seed of one configuration.
+
+    Attributes
+    ----------
+    seed : int
+        Seed of the network realisation.
+    strategies : tuple of str
+        Networked strategies to run on it; nominal is always added (E and O need it).
+    config : ControllerConfig or None
+        Controller; ``None`` for the scenario's.
+    network : NetworkModel or None
+        Network; ``None`` for the scenario's.
+    duration : float or None
+        Seconds; ``None`` for the scenario's.
+    """
+
+    seed: int
+    strategies: tuple[str, ...]
+    config: ControllerConfig | None = None
+    network: NetworkModel | None = None
+    duration: float | None = None
+
+
+def network_variant(sc: Scenario, *, p: float | None = None, M: int | None = None) -> NetworkModel:
+    """The scenario's network with loss probability ``p`` on both links and losses capped
+    at ``M`` in a row (the design bound), other settings unchanged.
+
+    >>> from dualrate.scenarios import load_scenario
+    >>> net = network_variant(load_scenario("paper"), p=0.1, M=5)
+    >>> net.lr.p, net.rl.max_consecutive
+    (0.1, 5)
+    """
+    net = sc.network
+    links = []
+    for link in (net.lr, net.rl):
+        if not isinstance(link, Bernoulli):
+            raise ValueError("network: the p x M variants need Bernoulli losses")
+        links.append(
+            Bernoulli(
+                link.p if p is None else p,
+                link.max_consecutive if M is None else M,
+            )
+        )
+    return NetworkModel(links[0], links[1], net.delay)
+
+
+def config_variant(sc: Scenario, *, M: int | None = None, H: int | None = None) -> ControllerConfig:
+    """The scenario's controller with another ``M`` and/or packet horizon ``H``.
+
+    With ``M`` given and ``H`` not, ``H`` follows the scenario's rule (``None`` means ``M``).
+    """
+    cfg = sc.config
+    kw: dict[str, int | None] = {}
+    if M is not None:
+        kw["M"] = M
+    if H is not None:
+        kw["H"] = H
+    return replace(cfg, **kw)  # type: ignore[arg-type]
+
+
+class MemoReference:
+    """A reference ``r(t)`` that remembers its values.
+
+    Every run of a study samples the same reference at the same instants (every basic
+    period), and evaluating it dominates the cost of a run; remembering the values makes
+    the repeated runs cheaper and changes no number.
+
+    >>> from dualrate.references import FilteredSteps
+    >>> r = MemoReference(FilteredSteps((0.0,), (1.0,), 0.5, 1))
+    >>> r(0.5) == r.reference(0.5)
+    True
+    """
+
+    def __init__(self, reference: Callable[[float], float]) -> None:
+        self.reference = reference
+        self._call = functools.lru_cache(maxsize=None)(reference)
+
+    def __call__(self, t: float) -> float:
+        return self._call(t)
+
+
+def fast_system(
+    sc: Scenario,
+    *,
+    config: ControllerConfig | None = None,
+    q: float | None = None,
+    r: float | None = None,
+    reference: MemoReference | None = None,
+) -> System:
+    """``sc.system(...)`` with a remembering reference (see :class:`MemoReference`)."""
+    ref = reference or MemoReference(sc.reference)
+    return System(config or sc.config, sc.plant(q, r), sc.model, ref)
+
+
+_SCENARIO: Scenario | None = None
+_REFERENCE: MemoReference | None = None
+_NOMINAL: dict[tuple[ControllerConfig, float], SimulationResult] = {}
+
+
+def _init(sc: Scenario) -> None:
+    global _SCENARIO, _REFERENCE
+    _SCENARIO = sc
+    _REFERENCE = MemoReference(sc.reference)
+    _NOMINAL.clear()
+
+
+def _run(job: Job) -> Summary:
+    sc = _SCENARIO
+    if sc is None:  # pragma: no cover - guarded by run_jobs
+        raise RuntimeError("worker not initialised")
+    cfg = job.config or sc.config
+    duration = job.duration or sc.duration
+    system = fast_system(sc, config=cfg, reference=_REFERENCE)
+    key = (cfg, duration)
+    if key not in _NOMINAL:
+        _NOMINAL[key] = simulate(system, "nominal", duration=duration)
+    net = job.network or sc.network
+    tm = cfg.timing
+    n_periods = -(-tm.steps(duration) // tm.steps_per_period)
+    real = net.realise(n_periods, job.seed, tm.t)
+    results = {"nominal": _NOMINAL[key]}
+    for name in job.strategies:
+        if name != "nominal":
+            results[name] = simulate(system, name, real, duration=duration)
+    return summarise(results, sc.reference)
+
+
+def default_workers() -> int:
+    """Worker processes: the machine's cores, at most 2 (the project's budget)."""
+    return max(1, min(2, os.cpu_count() or 1))
+
+
+def run_jobs(
+    sc: Scenario,
+    jobs: Sequence[Job],
+    *,
+    workers: int | None = None,
+    progress: str | None = None,
+) -> list[Summary]:
+    """Run ``jobs`` and return their summaries in the same order.
+
+    Parameters
+    ----------
+    sc : Scenario
+        Plant, model, reference and defaults.
+    jobs : sequence of Job
+    workers : int or None
+        Processes; 1 runs in this process; ``None`` for :func:`default_workers`.
+    progress : str or None
+        Label of a tqdm progress bar on stderr; ``None`` for no bar.
+    """
+    workers = default_workers() if workers is None else workers
+    if workers < 1:
+        raise ValueError("workers: must be at least 1")
+    bar = None
+    if progress is not None:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), desc=progress, unit="seed", leave=False)
+    out: list[Summary | None] = [None] * len(jobs)
+    try:
+        if workers == 1 or len(jobs) <= 1:
+            _init(sc)
+            for i, job in enumerate(jobs):
+                out[i] = _run(job)
+                if bar is not None:
+                    bar.update()
+        else:
+            with ProcessPoolExecutor(workers, initializer=_init, initargs=(sc,)) as pool:
+                futures = {pool.submit(_run, job): i for i, job in enumerate(jobs)}
+                for fut in as_completed(futures):
+                    out[futures[fut]] = fut.result()
+                    if bar is not None:
+                        bar.update()
+    finally:
+        if bar is not None:
+            bar.close()
+    return [s for s in out if s is not None]
+
+
+def run_seeds(
+    sc: Scenario,
+    seeds: Iterable[int],
+    strategies: Sequence[str] = ("dd-np", "dd-p", "di-p"),
+    *,
+    config: ControllerConfig | None = None,
+    network: NetworkModel | None = None,
+    duration: float | None = None,
+    workers: int | None = None,
+    progress: str | None = None,
+) -> list[Summary]:
+    """Per-seed summaries of ``strategies`` (plus nominal), each seed one realisation
+    shared by all of them."""
+    jobs = [Job(int(s), tuple(strategies), config, network, duration) for s in seeds]
+    return run_jobs(sc, jobs, workers=workers, progress=progress)
+
+
+def band(values: Sequence[float]) -> dict[str, float]:
+    """``{"p5", "p25", "p50", "p75", "p95"}`` of ``values``.
+
+    >>> band([0.0, 1.0, 2.0, 3.0, 4.0])["p50"]
+    2.0
+    """
+    arr = np.asarray(values, dtype=float)
+    return {f"p{q}": float(np.percentile(arr, q)) for q in PERCENTILES}

@@ -1,0 +1,261 @@
+"""The paper's tables, computed: Table 1 with a Monte Carlo band, Tables 2 and 3, and two
+studies beyond the paper (Table 1 with ``H = M + 1``; DD-P and DI-P over ``p x M``).
+
+Seeds
+-----
+Everything is derived from the scenario's ``seed``: "ours" is that seed; the Monte Carlo
+of Table 1 uses ``seed, seed + 1, ..., seed + N - 1``; grid point ``g`` of the ``p x M``
+study uses its own independent seeds ``SeedSequence([seed, g]).generate_state(S)``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from dualrate import paper_values
+from dualrate.metrics import accumulated_error, overshoot_deviation, relative_index
+from dualrate.network.realisation import Realisation
+from dualrate.reproduce.montecarlo import (
+    Job,
+    MemoReference,
+    Summary,
+    band,
+    config_variant,
+    fast_system,
+    network_variant,
+    run_jobs,
+    run_seeds,
+)
+from dualrate.scenarios import Scenario
+from dualrate.simulate import SimulationResult, simulate
+from dualrate.summary import summarise
+
+TABLE1_STRATEGIES = ("dd-np", "dd-p", "di-p")
+GRID_P = (0.1, 0.2, 0.3, 0.4, 0.5)
+GRID_M = (1, 2, 3, 4, 5)
+
+
+def n_periods(sc: Scenario, duration: float | None = None) -> int:
+    """Sensor periods covering ``duration`` (default: the scenario's)."""
+    tm = sc.config.timing
+    return math.ceil(tm.steps(duration or sc.duration) / tm.steps_per_period)
+
+
+def mc_seeds(sc: Scenario, n: int) -> list[int]:
+    """Seeds of the Table 1 Monte Carlo: ``seed, seed + 1, ...``."""
+    return [sc.seed + i for i in range(n)]
+
+
+def grid_seeds(sc: Scenario, g: int, n: int) -> list[int]:
+    """Independent seeds of grid point ``g``."""
+    return [int(s) for s in np.random.SeedSequence([sc.seed, g]).generate_state(n)]
+
+
+def indexes(summary: Summary, names: Sequence[str] = TABLE1_STRATEGIES) -> dict[str, Any]:
+    """``{name: {E, J1, O, J2}}`` from a summary."""
+    return {n: {k: summary[n][k] for k in ("E", "J1", "O", "J2")} for n in names}
+
+
+def mc_bands(
+    per_seed: Sequence[Summary], names: Sequence[str] = ("dd-p", "di-p")
+) -> dict[str, Any]:
+    """``{"seeds": N, name: {"J1": band, "J2": band}}`` over the per-seed summaries."""
+    out: dict[str, Any] = {"seeds": len(per_seed)}
+    for n in names:
+        out[n] = {
+            j: band([float(s[n][j]) for s in per_seed if s[n][j] is not None])
+            for j in ("J1", "J2")
+        }
+    return out
+
+
+@dataclass(frozen=True)
+class Table1:
+    """Table 1: one realisation ("ours") and the Monte Carlo band."""
+
+    ours: dict[str, Any]
+    montecarlo: dict[str, Any]
+    per_seed: list[Summary]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"paper": paper_values.TABLE1, "ours": self.ours, "montecarlo": self.montecarlo}
+
+
+def table1(
+    sc: Scenario,
+    results: Mapping[str, SimulationResult],
+    n_seeds: int,
+    *,
+    H: int | None = None,
+    workers: int | None = None,
+    progress: str | None = None,
+) -> Table1:
+    """Table 1 from the default-seed ``results`` and ``n_seeds`` more realisations.
+
+    ``H`` overrides the packet horizon of the Monte Carlo runs (``results`` must have
+    been run with the same one).
+    """
+    ours = indexes(summarise(results, sc.reference))
+    cfg = config_variant(sc, H=H) if H is not None else None
+    per_seed = run_seeds(
+        sc, mc_seeds(sc, n_seeds), TABLE1_STRATEGIES, config=cfg, workers=workers,
+        progress=progress,
+    )
+    return Table1(ours, mc_bands(per_seed), per_seed)
+
+
+def run_default(
+    sc: Scenario,
+    realisation: Realisation,
+    *,
+    H: int | None = None,
+    reference: MemoReference | None = None,
+) -> dict[str, SimulationResult]:
+    """Nominal, DD-NP, DD-P and DI-P on one realisation."""
+    cfg = config_variant(sc, H=H) if H is not None else None
+    system = fast_system(sc, config=cfg, reference=reference)
+    return {
+        n: simulate(system, n, realisation, duration=sc.duration)
+        for n in ("nominal", *TABLE1_STRATEGIES)
+    }
+
+
+@dataclass(frozen=True)
+class Mismatch:
+    """Tables 2 and 3: DI-P with losses and delays, plant differing from the model.
+
+    ``W[i_r][i_q]`` is the DI-P response for ``r = R[i_r]``, ``q = Q[i_q]``; the
+    reference response ``Y_Nom`` is ``W[0][0]`` (q = r = 0), as in (4.7).
+    """
+
+    q: tuple[float, ...]
+    r: tuple[float, ...]
+    W: list[list[SimulationResult]]
+
+    def _grid(self, f: Any) -> list[list[float]]:
+        nom = self.W[0][0].y
+        return [[f(w.y, nom) for w in row] for row in self.W]
+
+    @property
+    def E(self) -> list[list[float]]:
+        return self._grid(accumulated_error)
+
+    @property
+    def O(self) -> list[list[float]]:
+        return self._grid(overshoot_deviation)
+
+    @staticmethod
+    def _J(v: list[list[float]]) -> list[list[float]]:
+        worst = v[-1][-1]
+        return [[relative_index(x, worst) for x in row] for row in v]
+
+    def table2(self) -> dict[str, Any]:
+        E = self.E
+        return {
+            "q": list(self.q),
+            "r": list(self.r),
+            "E": E,
+            "J3": self._J(E),
+            "paper": paper_values.TABLE2,
+        }
+
+    def table3(self) -> dict[str, Any]:
+        O = self.O
+        return {
+            "q": list(self.q),
+            "r": list(self.r),
+            "O": O,
+            "J4": self._J(O),
+            "paper": paper_values.TABLE3,
+        }
+
+
+def mismatch(
+    sc: Scenario,
+    realisation: Realisation,
+    q: Sequence[float] = paper_values.Q_VALUES,
+    r: Sequence[float] = paper_values.R_VALUES,
+    *,
+    reference: MemoReference | None = None,
+) -> Mismatch:
+    """Run DI-P for every ``(r, q)`` on ``realisation``."""
+    ref = reference or MemoReference(sc.reference)
+    W = [
+        [
+            simulate(fast_system(sc, q=qq, r=rr, reference=ref), "di-p", realisation,
+                     duration=sc.duration)
+            for qq in q
+        ]
+        for rr in r
+    ]
+    return Mismatch(tuple(q), tuple(r), W)
+
+
+def mismatch_band(
+    sc: Scenario, n_seeds: int, *, first_seed: int | None = None
+) -> dict[str, dict[str, list[list[float]]]]:
+    """J3 and J4 of each cell over ``n_seeds`` realisations: ``{"J3": {"p5": [[...]], ...}}``.
+
+    Runs in this process (9 responses per seed).
+    """
+    s0 = sc.seed if first_seed is None else first_seed
+    ref = MemoReference(sc.reference)
+    J3s, J4s = [], []
+    for s in range(s0, s0 + n_seeds):
+        m = mismatch(sc, sc.realise(s), reference=ref)
+        J3s.append(m.table2()["J3"])
+        J4s.append(m.table3()["J4"])
+    out: dict[str, dict[str, list[list[float]]]] = {}
+    for key, vals in (("J3", J3s), ("J4", J4s)):
+        arr = np.asarray(vals, dtype=float)
+        out[key] = {f"p{p}": np.percentile(arr, p, axis=0).tolist() for p in (5, 50, 95)}
+    return out
+
+
+def grid(
+    sc: Scenario,
+    n_seeds: int,
+    *,
+    p_values: Sequence[float] = GRID_P,
+    M_values: Sequence[int] = GRID_M,
+    workers: int | None = None,
+    progress: str | None = None,
+) -> dict[str, Any]:
+    """Median J1 (and J2) of DD-P and DI-P over ``p x M``; rows M, columns p.
+
+    At each point both links lose packets with probability ``p``, capped at ``M`` in a
+    row, and the controller is designed for that ``M`` (``H = M``).
+    """
+    jobs: list[Job] = []
+    points: list[tuple[int, int]] = []
+    g = 0
+    for i, M in enumerate(M_values):
+        cfg = config_variant(sc, M=M)
+        for j, p in enumerate(p_values):
+            net = network_variant(sc, p=p, M=M)
+            for s in grid_seeds(sc, g, n_seeds):
+                jobs.append(Job(s, TABLE1_STRATEGIES, cfg, net))
+                points.append((i, j))
+            g += 1
+    res = run_jobs(sc, jobs, workers=workers, progress=progress)
+    shape = (len(M_values), len(p_values))
+    out: dict[str, Any] = {"p": list(p_values), "M": list(M_values), "seeds_per_point": n_seeds}
+    for name in ("dd-p", "di-p"):
+        for jn in ("J1", "J2"):
+            cells: list[list[list[float]]] = [[[] for _ in p_values] for _ in M_values]
+            for (i, j), summ in zip(points, res, strict=True):
+                v = summ[name][jn]
+                if v is not None and not math.isnan(v):
+                    cells[i][j].append(float(v))
+            med = np.full(shape, np.nan)
+            for i in range(shape[0]):
+                for j in range(shape[1]):
+                    if cells[i][j]:
+                        med[i, j] = float(np.median(cells[i][j]))
+            out.setdefault(name, {})[f"{jn}_p50"] = med.tolist()
+    return out
