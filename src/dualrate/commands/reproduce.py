@@ -106,9 +106,15 @@ def run(args: argparse.Namespace) -> int:
         key = f"di-p q={mm.q[j]:g} r={mm.r[i]:g}"
         fig9[key] = res
     figures.close(
-        figures.responses(fig9, real, "Figure 9: DI-P under plant/model mismatch", out / "figure9.png")
+        figures.responses(
+            fig9, real, "Figure 9: DI-P under plant/model mismatch", out / "figure9.png"
+        )
     )
-    mband = tables.mismatch_band(sc, args.mismatch_seeds) if args.mismatch_seeds else None
+    mband = None
+    if args.mismatch_seeds:
+        mband = tables.mismatch_band(
+            sc, args.mismatch_seeds, workers=args.workers, progress="Tables 2-3 spread"
+        )
     t0 = lap("tables 2-3", t0)
 
     t1 = tables.table1(sc, default, args.seeds, workers=args.workers, progress="Table 1")
@@ -118,7 +124,13 @@ def run(args: argparse.Namespace) -> int:
     H1 = sc.config.M + 1
     default_h = tables.run_default(sc, real, H=H1, reference=ref)
     t1h = tables.table1(
-        sc, default_h, args.seeds, H=H1, workers=args.workers, progress=f"Table 1, H = {H1}"
+        sc,
+        default_h,
+        args.seeds,
+        H=H1,
+        dd_np_from=t1.per_seed,
+        workers=args.workers,
+        progress=f"Table 1, H = {H1}",
     )
     t0 = lap("table 1 with H = M + 1", t0)
 
@@ -127,9 +139,7 @@ def run(args: argparse.Namespace) -> int:
 
     lis = lissajous.run(lis_sc)
     figures.close(figures.figure12(lis, out / "figure12.png"))
-    u_max = max(
-        float(abs(r.u).max()) for axis in (lis.x, lis.y) for r in axis.values()
-    )
+    u_max = max(float(abs(r.u).max()) for axis in (lis.x, lis.y) for r in axis.values())
     closure = lis.closure_error("nominal")
     t0 = lap("Lissajous", t0)
 

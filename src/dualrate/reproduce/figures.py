@@ -30,7 +30,11 @@ def figure6(realisation: Realisation, law: DelayLaw, path: str | Path) -> Figure
         ps = np.exp(-(xs - law.eta) / law.phi) / law.phi / top
         dens = {f"law: eta={law.eta:g} s, phi={law.phi:g} s, max={law.max:g} s": (xs, ps)}
     fig = plot_delay_histogram(realisation.tau, densities=dens, bins=20)
-    fig.axes[0].set_title(f"Figure 6: round-trip delays of the realisation ({len(realisation)} periods)")
+    n = int(np.isfinite(realisation.tau).sum())
+    fig.axes[0].set_title(
+        f"Figure 6: round-trip delays of the realisation ({n} delivered control packets)"
+    )
+    fig.tight_layout()
     fig.savefig(path, dpi=110)
     return fig
 

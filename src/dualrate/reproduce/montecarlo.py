@@ -27,6 +27,7 @@ import os
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -40,6 +41,8 @@ from dualrate.summary import summarise
 
 Summary = dict[str, dict[str, float | None]]
 """Per strategy: ``{E, O, J1, J2, IAE, overshoot_pct, settling_s}`` (see :func:`summarise`)."""
+
+R = TypeVar("R")
 
 PERCENTILES = (5, 25, 50, 75, 95)
 """Percentiles reported for a Monte Carlo band."""
@@ -179,6 +182,63 @@ def default_workers() -> int:
     return max(1, min(2, os.cpu_count() or 1))
 
 
+def pool_map(
+    sc: Scenario,
+    fn: Callable[[Any], R],
+    items: Sequence[Any],
+    *,
+    workers: int | None = None,
+    progress: str | None = None,
+) -> list[R]:
+    """``[fn(item) for item in items]`` on a process pool whose workers know ``sc``.
+
+    ``fn`` must be a module-level function; inside it, :func:`worker_scenario` and
+    :func:`worker_reference` give the scenario and its remembering reference.
+    ``workers`` 1 runs in this process; ``progress`` labels a tqdm bar on stderr.
+    """
+    workers = default_workers() if workers is None else workers
+    if workers < 1:
+        raise ValueError("workers: must be at least 1")
+    bar = None
+    if progress is not None:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(items), desc=progress, unit="seed", leave=False)
+    out: list[Any] = [None] * len(items)
+    try:
+        if workers == 1 or len(items) <= 1:
+            _init(sc)
+            for i, item in enumerate(items):
+                out[i] = fn(item)
+                if bar is not None:
+                    bar.update()
+        else:
+            with ProcessPoolExecutor(workers, initializer=_init, initargs=(sc,)) as pool:
+                futures = {pool.submit(fn, item): i for i, item in enumerate(items)}
+                for fut in as_completed(futures):
+                    out[futures[fut]] = fut.result()
+                    if bar is not None:
+                        bar.update()
+    finally:
+        if bar is not None:
+            bar.close()
+    return out
+
+
+def worker_scenario() -> Scenario:
+    """The scenario of the current :func:`pool_map` worker."""
+    if _SCENARIO is None:
+        raise RuntimeError("not inside a pool_map worker")
+    return _SCENARIO
+
+
+def worker_reference() -> MemoReference:
+    """The remembering reference of the current :func:`pool_map` worker."""
+    if _REFERENCE is None:
+        raise RuntimeError("not inside a pool_map worker")
+    return _REFERENCE
+
+
 def run_jobs(
     sc: Scenario,
     jobs: Sequence[Job],
@@ -198,33 +258,7 @@ def run_jobs(
     progress : str or None
         Label of a tqdm progress bar on stderr; ``None`` for no bar.
     """
-    workers = default_workers() if workers is None else workers
-    if workers < 1:
-        raise ValueError("workers: must be at least 1")
-    bar = None
-    if progress is not None:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(jobs), desc=progress, unit="seed", leave=False)
-    out: list[Summary | None] = [None] * len(jobs)
-    try:
-        if workers == 1 or len(jobs) <= 1:
-            _init(sc)
-            for i, job in enumerate(jobs):
-                out[i] = _run(job)
-                if bar is not None:
-                    bar.update()
-        else:
-            with ProcessPoolExecutor(workers, initializer=_init, initargs=(sc,)) as pool:
-                futures = {pool.submit(_run, job): i for i, job in enumerate(jobs)}
-                for fut in as_completed(futures):
-                    out[futures[fut]] = fut.result()
-                    if bar is not None:
-                        bar.update()
-    finally:
-        if bar is not None:
-            bar.close()
-    return [s for s in out if s is not None]
+    return pool_map(sc, _run, jobs, workers=workers, progress=progress)
 
 
 def run_seeds(

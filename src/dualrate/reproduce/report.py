@@ -50,9 +50,7 @@ def bars(t1: Mapping[str, Any], t2: Mapping[str, Any], t3: Mapping[str, Any]) ->
             f"{mc['di-p']['J1']['p5']:.2f}, J2 = {mc['di-p']['J2']['p5']:.2f}",
         )
     )
-    between = all(
-        ours["dd-np"][j] < ours["dd-p"][j] < ours["di-p"][j] for j in ("J1", "J2")
-    )
+    between = all(ours["dd-np"][j] < ours["dd-p"][j] < ours["di-p"][j] for j in ("J1", "J2"))
     out.append(
         Bar(
             "DD-P strictly between DD-NP and DI-P",
@@ -110,9 +108,7 @@ def text_table1(t1: Mapping[str, Any], title: str = "Table 1") -> str:
         band = ""
         if n in mc:
             b1, b2 = mc[n]["J1"], mc[n]["J2"]
-            band = (
-                f"   {b1['p5']:6.2f}..{b1['p95']:6.2f} | {b2['p5']:6.2f}..{b2['p95']:6.2f}"
-            )
+            band = f"   {b1['p5']:6.2f}..{b1['p95']:6.2f} | {b2['p5']:6.2f}..{b2['p95']:6.2f}"
         lines.append(
             f"{NAMES[n]:<7}{p['E']:>9.2f}{o['E']:>9.2f}{p['J1']:>10.2f}{o['J1']:>9.2f}"
             f"{p['O']:>9.3f}{o['O']:>10.4f}{p['J2']:>10.2f}{o['J2']:>9.2f}{band}"
@@ -384,8 +380,7 @@ def markdown(inp: ReportInputs) -> str:
         "",
         md_table1(inp.table1_h),
         "",
-        f"### Median J1 over p and M ({inp.grid['seeds_per_point']} independent seeds "
-        "per point)",
+        f"### Median J1 over p and M ({inp.grid['seeds_per_point']} independent seeds per point)",
         "",
         "Both links lose packets with probability p, at most M in a row; the controller "
         "is designed for that M (H = M). Rows M, columns p. The grid uses fewer seeds than "

@@ -28,8 +28,11 @@ from dualrate.reproduce.montecarlo import (
     config_variant,
     fast_system,
     network_variant,
+    pool_map,
     run_jobs,
     run_seeds,
+    worker_reference,
+    worker_scenario,
 )
 from dualrate.scenarios import Scenario
 from dualrate.simulate import SimulationResult, simulate
@@ -68,8 +71,7 @@ def mc_bands(
     out: dict[str, Any] = {"seeds": len(per_seed)}
     for n in names:
         out[n] = {
-            j: band([float(s[n][j]) for s in per_seed if s[n][j] is not None])
-            for j in ("J1", "J2")
+            j: band([v for s in per_seed if (v := s[n][j]) is not None]) for j in ("J1", "J2")
         }
     return out
 
@@ -92,20 +94,39 @@ def table1(
     n_seeds: int,
     *,
     H: int | None = None,
+    dd_np_from: Sequence[Summary] | None = None,
     workers: int | None = None,
     progress: str | None = None,
 ) -> Table1:
     """Table 1 from the default-seed ``results`` and ``n_seeds`` more realisations.
 
     ``H`` overrides the packet horizon of the Monte Carlo runs (``results`` must have
-    been run with the same one).
+    been run with the same one). ``dd_np_from``: per-seed summaries of an earlier Monte
+    Carlo on the same seeds whose DD-NP to reuse instead of running it again; DD-NP has
+    no prediction stage, so the packet horizon does not enter it.
     """
     ours = indexes(summarise(results, sc.reference))
     cfg = config_variant(sc, H=H) if H is not None else None
-    per_seed = run_seeds(
-        sc, mc_seeds(sc, n_seeds), TABLE1_STRATEGIES, config=cfg, workers=workers,
-        progress=progress,
-    )
+    seeds = mc_seeds(sc, n_seeds)
+    if dd_np_from is None:
+        per_seed = run_seeds(
+            sc, seeds, TABLE1_STRATEGIES, config=cfg, workers=workers, progress=progress
+        )
+    else:
+        if len(dd_np_from) != n_seeds:
+            raise ValueError("dd_np_from: one summary per seed is needed")
+        per_seed = run_seeds(
+            sc, seeds, ("dd-p", "di-p"), config=cfg, workers=workers, progress=progress
+        )
+        for summ, base in zip(per_seed, dd_np_from, strict=True):
+            worst = base["dd-np"]
+            summ["dd-np"] = dict(worst)
+            for name in ("dd-p", "di-p"):
+                for j, key in (("J1", "E"), ("J2", "O")):
+                    v, w = summ[name][key], worst[key]
+                    if v is None or w is None:
+                        raise ValueError(f"{key}: missing in a per-seed summary")
+                    summ[name][j] = relative_index(v, w)
     return Table1(ours, mc_bands(per_seed), per_seed)
 
 
@@ -142,11 +163,13 @@ class Mismatch:
         return [[f(w.y, nom) for w in row] for row in self.W]
 
     @property
-    def E(self) -> list[list[float]]:
+    def E_W(self) -> list[list[float]]:
+        """Accumulated error of each response against ``Y_Nom`` (4.7)."""
         return self._grid(accumulated_error)
 
     @property
-    def O(self) -> list[list[float]]:
+    def O_W(self) -> list[list[float]]:
+        """Overshoot deviation of each response against ``Y_Nom`` (4.9)."""
         return self._grid(overshoot_deviation)
 
     @staticmethod
@@ -155,7 +178,7 @@ class Mismatch:
         return [[relative_index(x, worst) for x in row] for row in v]
 
     def table2(self) -> dict[str, Any]:
-        E = self.E
+        E = self.E_W
         return {
             "q": list(self.q),
             "r": list(self.r),
@@ -165,7 +188,7 @@ class Mismatch:
         }
 
     def table3(self) -> dict[str, Any]:
-        O = self.O
+        O = self.O_W
         return {
             "q": list(self.q),
             "r": list(self.r),
@@ -187,8 +210,12 @@ def mismatch(
     ref = reference or MemoReference(sc.reference)
     W = [
         [
-            simulate(fast_system(sc, q=qq, r=rr, reference=ref), "di-p", realisation,
-                     duration=sc.duration)
+            simulate(
+                fast_system(sc, q=qq, r=rr, reference=ref),
+                "di-p",
+                realisation,
+                duration=sc.duration,
+            )
             for qq in q
         ]
         for rr in r
@@ -196,23 +223,27 @@ def mismatch(
     return Mismatch(tuple(q), tuple(r), W)
 
 
-def mismatch_band(
-    sc: Scenario, n_seeds: int, *, first_seed: int | None = None
-) -> dict[str, dict[str, list[list[float]]]]:
-    """J3 and J4 of each cell over ``n_seeds`` realisations: ``{"J3": {"p5": [[...]], ...}}``.
+def _mismatch_seed(seed: int) -> tuple[list[list[float]], list[list[float]]]:
+    sc = worker_scenario()
+    m = mismatch(sc, sc.realise(seed), reference=worker_reference())
+    return m.table2()["J3"], m.table3()["J4"]
 
-    Runs in this process (9 responses per seed).
-    """
-    s0 = sc.seed if first_seed is None else first_seed
-    ref = MemoReference(sc.reference)
-    J3s, J4s = [], []
-    for s in range(s0, s0 + n_seeds):
-        m = mismatch(sc, sc.realise(s), reference=ref)
-        J3s.append(m.table2()["J3"])
-        J4s.append(m.table3()["J4"])
+
+def mismatch_band(
+    sc: Scenario,
+    n_seeds: int,
+    *,
+    workers: int | None = None,
+    progress: str | None = None,
+) -> dict[str, dict[str, list[list[float]]]]:
+    """J3 and J4 of each cell over the realisations ``seed .. seed + n_seeds - 1``:
+    ``{"J3": {"p5": [[...]], "p50": ..., "p95": ...}, "J4": ...}``."""
+    per_seed = pool_map(
+        sc, _mismatch_seed, mc_seeds(sc, n_seeds), workers=workers, progress=progress
+    )
     out: dict[str, dict[str, list[list[float]]]] = {}
-    for key, vals in (("J3", J3s), ("J4", J4s)):
-        arr = np.asarray(vals, dtype=float)
+    for i, key in enumerate(("J3", "J4")):
+        arr = np.asarray([v[i] for v in per_seed], dtype=float)
         out[key] = {f"p{p}": np.percentile(arr, p, axis=0).tolist() for p in (5, 50, 95)}
     return out
 

@@ -1,0 +1,115 @@
+"""Pieces of the reproduction: Lissajous closure, the runner, [reference_y], reuse of DD-NP."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from dualrate.errors import InputError
+from dualrate.references import Sinusoid
+from dualrate.reproduce import lissajous, tables
+from dualrate.reproduce.montecarlo import MemoReference, fast_system, run_seeds
+from dualrate.scenarios import load_scenario
+from dualrate.scenarios.loader import _parse
+from dualrate.simulate import simulate
+
+
+@pytest.fixture(scope="module")
+def lis() -> lissajous.Lissajous:
+    return lissajous.run(load_scenario("lissajous"))
+
+
+def test_lissajous_nominal_path_closes_on_itself(lis: lissajous.Lissajous) -> None:
+    assert lis.period == pytest.approx(20.0)
+    assert lis.closure_error("nominal") < 1e-4  # m, against a 0.05 m amplitude
+    # The check can fail: half a period later the path is far from where it was.
+    half = dataclasses.replace(lis, period=lis.period / 2)
+    assert half.closure_error("nominal") > 1e-2
+
+
+def test_lissajous_axes_share_the_realisation(lis: lissajous.Lissajous) -> None:
+    for name in ("dd-np", "dd-p", "di-p"):
+        rx, ry = lis.x[name].realisation, lis.y[name].realisation
+        assert np.array_equal(rx.rl_lost, ry.rl_lost)
+        assert np.array_equal(rx.lr_lost, ry.lr_lost)
+        assert np.array_equal(np.nan_to_num(rx.tau), np.nan_to_num(ry.tau))
+
+
+def test_lissajous_saturation_stays_inactive(lis: lissajous.Lissajous) -> None:
+    u = max(float(np.abs(r.u).max()) for axis in (lis.x, lis.y) for r in axis.values())
+    assert u < 1.0
+
+
+def test_reference_y_is_parsed() -> None:
+    sc = load_scenario("lissajous")
+    assert isinstance(sc.reference_y, Sinusoid) and sc.reference_y.frequency == 0.15
+    assert load_scenario("paper").reference_y is None
+
+
+def test_reference_y_unknown_key_names_the_field() -> None:
+    import tomllib
+    from importlib import resources
+
+    text = (resources.files("dualrate.scenarios") / "lissajous.toml").read_text()
+    data = tomllib.loads(text)
+    data["reference_y"]["speed"] = 1.0
+    with pytest.raises(InputError, match=r"reference_y\.speed"):
+        _parse("x.toml", data)
+
+
+def test_lissajous_needs_reference_y() -> None:
+    with pytest.raises(InputError, match="reference_y"):
+        lissajous.run(load_scenario("paper"))
+
+
+def test_memo_reference_changes_no_number() -> None:
+    sc = load_scenario("paper")
+    real = sc.realise(3)
+    a = simulate(sc.system(), "dd-p", real, duration=6.0)
+    b = simulate(fast_system(sc), "dd-p", real, duration=6.0)
+    assert np.array_equal(a.y, b.y) and np.array_equal(a.r, b.r)
+
+
+def test_pool_and_serial_runs_agree() -> None:
+    sc = load_scenario("paper")
+    one = run_seeds(sc, [4, 5], ("dd-np", "di-p"), duration=6.0, workers=1)
+    two = run_seeds(sc, [4, 5], ("dd-np", "di-p"), duration=6.0, workers=2)
+    assert one == two
+
+
+def test_seeds_give_different_realisations() -> None:
+    sc = load_scenario("paper")
+    per_seed = run_seeds(sc, [1, 2], ("dd-np",), duration=6.0, workers=1)
+    assert per_seed[0]["dd-np"]["E"] != per_seed[1]["dd-np"]["E"]
+
+
+def test_dd_np_does_not_depend_on_the_horizon() -> None:
+    # justifies reusing DD-NP of the H = M Monte Carlo for the H = M + 1 one
+    sc = load_scenario("paper")
+    real = sc.realise(7)
+    cfg = dataclasses.replace(sc.config, H=sc.config.M + 1)
+    a = simulate(sc.system(), "dd-np", real, duration=sc.duration)
+    b = simulate(sc.system(config=cfg), "dd-np", real, duration=sc.duration)
+    assert_allclose(a.y, b.y, rtol=0, atol=0)
+
+
+def test_grid_seeds_are_independent_per_point() -> None:
+    sc = load_scenario("paper")
+    a, b = tables.grid_seeds(sc, 0, 5), tables.grid_seeds(sc, 1, 5)
+    assert len(set(a) | set(b)) == 10
+
+
+def test_mismatch_reference_is_the_unmismatched_response() -> None:
+    sc = load_scenario("paper")
+    m = tables.mismatch(sc, sc.realise(), q=(0.0, 30.0), r=(0.0, 12.0))
+    E = m.E_W
+    assert E[0][0] == 0.0 and E[1][1] > E[0][1] > 0 and E[1][1] > E[1][0] > 0
+    assert m.table2()["J3"][1][1] == 0.0
+
+
+def test_memo_reference_wraps_any_callable() -> None:
+    r = MemoReference(lambda t: 2 * t)
+    assert r(1.5) == 3.0 and r(1.5) == 3.0
