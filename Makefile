@@ -20,7 +20,7 @@ $(STAMP): pyproject.toml | $(BIN)/python
 	touch $@ $(STAMP_RUN)
 
 demo: $(STAMP_RUN)
-	$(BIN)/dualrate demo
+	$(BIN)/dualrate reproduce
 
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks

@@ -27,8 +27,8 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--grid-seeds",
         type=int,
-        default=10,
-        help="independent realisations per point of the p x M study (default 10)",
+        default=8,
+        help="independent realisations per point of the p x M study (default 8)",
     )
     p.add_argument(
         "--mismatch-seeds",
@@ -115,6 +115,7 @@ def run(args: argparse.Namespace) -> int:
         mband = tables.mismatch_band(
             sc, args.mismatch_seeds, workers=args.workers, progress="Tables 2-3 spread"
         )
+    fstudy = tables.filter_sensitivity(sc, workers=args.workers)
     t0 = lap("tables 2-3", t0)
 
     t1 = tables.table1(sc, default, args.seeds, workers=args.workers, progress="Table 1")
@@ -135,6 +136,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = lap("table 1 with H = M + 1", t0)
 
     grid = tables.grid(sc, args.grid_seeds, workers=args.workers, progress="p x M grid")
+    donly = tables.delay_only(sc, min(5, args.seeds), workers=args.workers)
     t0 = lap("p x M grid", t0)
 
     lis = lissajous.run(lis_sc)
@@ -152,6 +154,8 @@ def run(args: argparse.Namespace) -> int:
         "table1_H": {"H": H1, **t1h.to_json()},
         "grid": grid,
         "mismatch_band": {"seeds": args.mismatch_seeds, **(mband or {})},
+        "filter_sensitivity": fstudy,
+        "delay_only": donly,
         "lissajous": {
             "closure_m": closure,
             "u_max": u_max,
@@ -177,6 +181,8 @@ def run(args: argparse.Namespace) -> int:
         lissajous_closure=closure,
         lissajous_u_max=u_max,
         choices=sc.choices,
+        filter_study=fstudy,
+        delay_only=donly,
         timings=timings,
     )
     (out / "report.md").write_text(report.markdown(inp))

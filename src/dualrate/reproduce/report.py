@@ -209,6 +209,8 @@ class ReportInputs:
     lissajous_closure: float
     lissajous_u_max: float
     choices: Mapping[str, str]
+    filter_study: Mapping[str, Any] | None = None
+    delay_only: Mapping[str, Any] | None = None
     timings: dict[str, float] = field(default_factory=dict)
     figures: Sequence[tuple[str, str]] = ()
 
@@ -224,7 +226,8 @@ def differences(inp: ReportInputs) -> list[str]:
         f"{paper['dd-np']['E']:.2f}, O {ours['dd-np']['O']:.4f} against "
         f"{paper['dd-np']['O']:.3f}).** Both scale with the reference's amplitude and shape, "
         f"and E also with the number of samples in Gamma; the paper gives neither the "
-        f"amplitude nor the filter of its steps. Ours: {inp.reference}. The paper's E is "
+        "amplitude nor the filter of its steps. "
+        f"Ours: {inp.reference.rstrip('.')}. The paper's E is "
         f"{ratio:.1f} times ours for DD-NP, consistent with larger steps or more of them. "
         "Only the relative indexes J1-J4 can be compared, and they are amplitude-free for a "
         "linear plant with inactive saturation."
@@ -251,30 +254,111 @@ def differences(inp: ReportInputs) -> list[str]:
         "paper's small nonzero 0.02 is consistent with the same cause."
     )
     for key, tab, label in (("J3", t2, "Table 2"), ("J4", t3, "Table 3")):
-        diffs = [
-            (tab[key][i][j] - tab["paper"][key][i][j], tab["r"][i], tab["q"][j])
-            for i in range(len(tab["r"]))
-            for j in range(len(tab["q"]))
-        ]
+        cells = [(i, j) for i in range(len(tab["r"])) for j in range(len(tab["q"]))]
+        diffs = [(tab[key][i][j] - tab["paper"][key][i][j], i, j) for i, j in cells]
         big = max(diffs, key=lambda x: abs(x[0]))
-        mean_q = sum(x[0] for x in diffs if x[1] == 0 and x[2] > 0) / max(
-            1, sum(1 for x in diffs if x[1] == 0 and x[2] > 0)
-        )
-        out.append(
+        row0 = [d for d, i, j in diffs if i == 0 and j > 0]
+        col0 = [d for d, i, j in diffs if j == 0 and i > 0]
+        text = (
             f"**{label} ({key}).** The largest difference is {big[0]:+.2f} points at "
-            f"r = {big[1]:g}, q = {big[2]:g}; in the row r = 0 (gain mismatch only) ours are "
-            f"on average {mean_q:+.2f} points from the paper. {key} is a ratio of responses "
-            "to the same reference, so the amplitude cancels, but the shape of the "
-            "reference (how much of the run is transient) and the realisation do not: "
-            "the losses and delays hit different parts of the response. "
-            + (
-                f"Over {inp.mismatch_seeds} realisations the cells move by a few points "
-                "(band below), of the same order as the differences."
-                if inp.mismatch_band
-                else ""
-            )
+            f"r = {tab['r'][big[1]]:g}, q = {tab['q'][big[2]]:g}. With gain mismatch only "
+            f"(r = 0) ours are {min(row0):+.2f} to {max(row0):+.2f} points from the paper; "
+            f"with tau mismatch only (q = 0) {min(col0):+.2f} to {max(col0):+.2f}. {key} is "
+            "a ratio of responses to the same reference, so the amplitude cancels (for a "
+            "linear plant), but the reference's shape does not, and the paper gives neither "
+            "its steps' filter nor their timing. "
         )
+        if inp.mismatch_band:
+            mb = inp.mismatch_band[key]
+            free = [
+                (i, j)
+                for i, j in cells
+                if (i, j) not in ((0, 0), (len(tab["r"]) - 1, len(tab["q"]) - 1))
+            ]
+            inside = sum(
+                1 for i, j in free if mb["p5"][i][j] <= tab["paper"][key][i][j] <= mb["p95"][i][j]
+            )
+            text += (
+                f"Over {inp.mismatch_seeds} realisations the paper's value lies inside our "
+                f"5-95 % band in {inside} of the {len(free)} free cells. "
+            )
+        fs = inp.filter_study
+        if fs:
+            worst = []
+            for grid in fs[key]:
+                worst.append(max(abs(grid[i][j] - tab["paper"][key][i][j]) for i, j in cells))
+            parts = ", ".join(
+                f"{ft:g} s: {w:.2f}" for ft, w in zip(fs["filter_tau"], worst, strict=True)
+            )
+            text += (
+                "The reference's prefilter, which the paper does not give, moves the cells: "
+                f"the largest difference from the paper with filter_tau = {parts} "
+                f"(the scenario uses {fs['scenario_filter_tau']:g} s, not changed here; table "
+                "above). "
+            )
+            _, bi, bj = big
+            vals = [grid[bi][bj] for grid in fs[key]]
+            f_range = max(vals) - min(vals)
+            text += (
+                f"At the worst cell the prefilter moves {key} by {f_range:.2f} points over "
+                f"{min(fs['filter_tau']):g}-{max(fs['filter_tau']):g} s"
+            )
+            if inp.mismatch_band:
+                mb = inp.mismatch_band[key]
+                s_range = mb["p95"][bi][bj] - mb["p5"][bi][bj]
+                text += f", the realisation by {s_range:.2f} (5-95 %)"
+                text += (
+                    ": the unknown reference shape is the likelier cause."
+                    if f_range > s_range
+                    else ": the draw matters as much as the reference shape."
+                )
+            else:
+                text += "."
+        out.append(text)
     return out
+
+
+def grid_notes(inp: ReportInputs) -> list[str]:
+    """What the p x M study shows, from its numbers."""
+    g = inp.grid
+    out = []
+    dd = g["dd-p"]["J1_p50"]
+    di = g["di-p"]["J1_p50"]
+    first = [row[0] for row in dd]
+    last = [row[-1] for row in dd]
+    text = (
+        f"DD-P's J1 grows with p (at p = {g['p'][0]:g} from {min(first):.2f} to "
+        f"{max(first):.2f} over M, at p = {g['p'][-1]:g} from {min(last):.2f} to "
+        f"{max(last):.2f}). J1 is relative to DD-NP on the same realisation, and the "
+        "prediction stage acts only on losses: "
+    )
+    do = inp.delay_only
+    if do:
+        a, b = do["E_dd-np"], do["E_dd-p"]
+        same = all(x == y for x, y in zip(a, b, strict=True))
+        text += (
+            f"with p = 0, over {do['seeds']} seeds, DD-P {'equals' if same else 'differs from'}"
+            f" DD-NP (E {min(b):.2f} to {max(b):.2f}, the error of the delay-dependent "
+            "retuning alone), so J1 tends to 0 as p does."
+        )
+    out.append(text)
+    Ms = g["M"]
+    row_min = [min(row) for row in di]
+    lo = min(range(len(Ms)), key=lambda i: row_min[i])
+    text = (
+        f"DI-P is lowest at M = {Ms[lo]} (down to {row_min[lo]:.2f}). With H = M, the start "
+        "[0, tau) of the period after a run of M losses has no estimate (DESIGN.md "
+        "finding 1); with M small, runs of M losses are frequent."
+    )
+    h = inp.table1_h["montecarlo"]["di-p"]["J1"]
+    if h["p5"] >= 99.99:
+        text += (
+            f" With H = M + 1 = {inp.H1} (table above) DI-P's J1 is at least {h['p5']:.2f} "
+            f"over all {inp.table1_h['montecarlo']['seeds']} seeds at M = {inp.H1 - 1}: "
+            "that interval is the whole gap there."
+        )
+    out.append(text)
+    return [x for t in out for x in (t, "")]
 
 
 def markdown(inp: ReportInputs) -> str:
@@ -342,9 +426,37 @@ def markdown(inp: ReportInputs) -> str:
         lines += [
             f"J3 and J4 over {inp.mismatch_seeds} realisations (median [p5, p95]):",
             "",
+            "J3:",
+            "",
             md_mismatch_band(inp.mismatch_band, t2, "J3"),
             "",
+            "J4:",
+            "",
             md_mismatch_band(inp.mismatch_band, t3, "J4"),
+            "",
+        ]
+    fs = inp.filter_study
+    if fs:
+        lines += [
+            "Sensitivity of Tables 2-3 to the reference's prefilter time constant "
+            "(default realisation; largest |ours - paper| over the cells):",
+            "",
+            "| filter_tau (s) | J3 (r=0, q=20) | J3 (r=0, q=30) | J4 (r=0, q=20) | "
+            "J4 (r=0, q=30) | J4 (r=8, q=0) | max diff J3 | max diff J4 |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for k, ft in enumerate(fs["filter_tau"]):
+            J3, J4 = fs["J3"][k], fs["J4"][k]
+            m3 = max(abs(J3[i][j] - t2["paper"]["J3"][i][j]) for i in range(3) for j in range(3))
+            m4 = max(abs(J4[i][j] - t3["paper"]["J4"][i][j]) for i in range(3) for j in range(3))
+            lines.append(
+                f"| {ft:g} | {J3[0][1]:.2f} | {J3[0][2]:.2f} | {J4[0][1]:.2f} | {J4[0][2]:.2f} "
+                f"| {J4[1][0]:.2f} | {m3:.2f} | {m4:.2f} |"
+            )
+        p2, p3 = t2["paper"]["J3"], t3["paper"]["J4"]
+        lines += [
+            f"| paper | {p2[0][1]:.2f} | {p2[0][2]:.2f} | {p3[0][1]:.2f} | {p3[0][2]:.2f} "
+            f"| {p3[1][0]:.2f} | | |",
             "",
         ]
     lines += ["## Differences from the paper and their likely causes", ""]
@@ -394,10 +506,11 @@ def markdown(inp: ReportInputs) -> str:
         "",
         md_grid_study(inp.grid, "di-p"),
         "",
+        *grid_notes(inp),
         "## Scenario choices (what the paper leaves open)",
         "",
     ]
-    for k, v in inp.choices.items():
-        lines.append(f"- **{k}**: {v}")
+    for key, v in inp.choices.items():
+        lines.append(f"- **{key}**: {v}")
     lines.append("")
     return "\n".join(lines)

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -20,6 +20,7 @@ import numpy as np
 from dualrate import paper_values
 from dualrate.metrics import accumulated_error, overshoot_deviation, relative_index
 from dualrate.network.realisation import Realisation
+from dualrate.references import FilteredSteps
 from dualrate.reproduce.montecarlo import (
     Job,
     MemoReference,
@@ -290,3 +291,50 @@ def grid(
                         med[i, j] = float(np.median(cells[i][j]))
             out.setdefault(name, {})[f"{jn}_p50"] = med.tolist()
     return out
+
+
+def _mismatch_filter(filter_tau: float) -> tuple[list[list[float]], list[list[float]]]:
+    sc = worker_scenario()
+    ref = sc.reference
+    if not isinstance(ref, FilteredSteps):
+        raise ValueError("reference: the filter study needs filtered steps")
+    other = replace(sc, reference=replace(ref, filter_tau=filter_tau))
+    m = mismatch(other, sc.realise())
+    return m.table2()["J3"], m.table3()["J4"]
+
+
+def filter_sensitivity(
+    sc: Scenario,
+    filter_taus: Sequence[float] = (0.25, 0.5, 1.0),
+    *,
+    workers: int | None = None,
+) -> dict[str, Any] | None:
+    """J3 and J4 on the default realisation for other time constants of the reference's
+    prefilter (the paper gives none); ``None`` unless the reference is filtered steps.
+
+    ``{"filter_tau": [...], "J3": [grid per filter_tau], "J4": [...]}``.
+    """
+    if not isinstance(sc.reference, FilteredSteps):
+        return None
+    res = pool_map(sc, _mismatch_filter, list(filter_taus), workers=workers)
+    return {
+        "filter_tau": list(filter_taus),
+        "scenario_filter_tau": sc.reference.filter_tau,
+        "J3": [r[0] for r in res],
+        "J4": [r[1] for r in res],
+    }
+
+
+def delay_only(sc: Scenario, n_seeds: int = 5, *, workers: int | None = None) -> dict[str, Any]:
+    """DD-NP and DD-P with no loss (p = 0) on the first ``n_seeds`` Table 1 seeds.
+
+    Without losses the prediction stage never acts, so DD-P equals DD-NP; what is left
+    is the error of the delay-dependent retuning alone.
+    """
+    net = network_variant(sc, p=0.0)
+    per_seed = run_seeds(sc, mc_seeds(sc, n_seeds), ("dd-np", "dd-p"), network=net, workers=workers)
+    return {
+        "seeds": n_seeds,
+        "E_dd-np": [s["dd-np"]["E"] for s in per_seed],
+        "E_dd-p": [s["dd-p"]["E"] for s in per_seed],
+    }
