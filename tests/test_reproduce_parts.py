@@ -25,9 +25,9 @@ def lis() -> lissajous.Lissajous:
 def test_lissajous_nominal_path_closes_on_itself(lis: lissajous.Lissajous) -> None:
     assert lis.period == pytest.approx(20.0)
     assert lis.closure_error("nominal") < 1e-4  # m, against a 0.05 m amplitude
-    # The check can fail: half a period later the path is far from where it was.
-    half = dataclasses.replace(lis, period=lis.period / 2)
-    assert half.closure_error("nominal") > 1e-2
+    # The check can fail: a quarter period earlier the path was far from its end point.
+    quarter = dataclasses.replace(lis, period=lis.period / 4)
+    assert quarter.closure_error("nominal") > 1e-2
 
 
 def test_lissajous_axes_share_the_realisation(lis: lissajous.Lissajous) -> None:
@@ -113,3 +113,12 @@ def test_mismatch_reference_is_the_unmismatched_response() -> None:
 def test_memo_reference_wraps_any_callable() -> None:
     r = MemoReference(lambda t: 2 * t)
     assert r(1.5) == 3.0 and r(1.5) == 3.0
+
+
+def test_lissajous_axes_follow_their_own_references(lis: lissajous.Lissajous) -> None:
+    sc = load_scenario("lissajous")
+    assert sc.reference_y is not None
+    for axis, ref in ((lis.x, sc.reference), (lis.y, sc.reference_y)):
+        res = axis["nominal"]
+        assert_allclose(res.r[::997], [ref(float(t)) for t in res.t[::997]], rtol=0, atol=1e-15)
+    assert np.abs(lis.x["nominal"].y - lis.y["nominal"].y).max() > 0.01

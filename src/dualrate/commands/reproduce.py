@@ -182,6 +182,8 @@ def run(args: argparse.Namespace) -> int:
         lissajous_u_max=u_max,
         choices=sc.choices,
         filter_study=fstudy,
+        table1_p=getattr(sc.network.rl, "p", math.nan),
+        table1_M=sc.config.M,
         delay_only=donly,
         timings=timings,
     )

@@ -22,7 +22,6 @@ Examples
 
 from __future__ import annotations
 
-import functools
 import os
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -110,25 +109,30 @@ def config_variant(sc: Scenario, *, M: int | None = None, H: int | None = None) 
     return replace(cfg, **kw)  # type: ignore[arg-type]
 
 
-class MemoReference:
+class MemoReference(dict[float, float]):
     """A reference ``r(t)`` that remembers its values.
 
     Every run of a study samples the same reference at the same instants (every basic
-    period), and evaluating it dominates the cost of a run; remembering the values makes
-    the repeated runs cheaper and changes no number.
+    period), and evaluating it dominated the cost of a run; remembering the values makes
+    the repeated runs cheaper and changes no number. A call is a dictionary look-up
+    (``dict.__getitem__``, in C); a new instant is computed once by ``__missing__``.
 
     >>> from dualrate.references import FilteredSteps
     >>> r = MemoReference(FilteredSteps((0.0,), (1.0,), 0.5, 1))
-    >>> r(0.5) == r.reference(0.5)
-    True
+    >>> r(0.5) == r.reference(0.5), len(r)
+    (True, 1)
     """
 
     def __init__(self, reference: Callable[[float], float]) -> None:
+        super().__init__()
         self.reference = reference
-        self._call = functools.lru_cache(maxsize=None)(reference)
 
-    def __call__(self, t: float) -> float:
-        return self._call(t)
+    def __missing__(self, t: float) -> float:
+        v = self.reference(t)
+        self[t] = v
+        return v
+
+    __call__ = dict.__getitem__
 
 
 def fast_system(
@@ -140,7 +144,7 @@ def fast_system(
     reference: MemoReference | None = None,
 ) -> System:
     """``sc.system(...)`` with a remembering reference (see :class:`MemoReference`)."""
-    ref = reference or MemoReference(sc.reference)
+    ref = reference if reference is not None else MemoReference(sc.reference)
     return System(config or sc.config, sc.plant(q, r), sc.model, ref)
 
 

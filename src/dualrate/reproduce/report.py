@@ -210,6 +210,8 @@ class ReportInputs:
     lissajous_u_max: float
     choices: Mapping[str, str]
     filter_study: Mapping[str, Any] | None = None
+    table1_p: float = math.nan
+    table1_M: int = -1
     delay_only: Mapping[str, Any] | None = None
     timings: dict[str, float] = field(default_factory=dict)
     figures: Sequence[tuple[str, str]] = ()
@@ -353,11 +355,22 @@ def grid_notes(inp: ReportInputs) -> list[str]:
     h = inp.table1_h["montecarlo"]["di-p"]["J1"]
     if h["p5"] >= 99.99:
         text += (
-            f" With H = M + 1 = {inp.H1} (table above) DI-P's J1 is at least {h['p5']:.2f} "
-            f"over all {inp.table1_h['montecarlo']['seeds']} seeds at M = {inp.H1 - 1}: "
-            "that interval is the whole gap there."
+            f" With H = M + 1 = {inp.H1} (table above) DI-P's J1 is {h['p5']:.2f} or more in "
+            f"at least 95 % of the {inp.table1_h['montecarlo']['seeds']} seeds at "
+            f"M = {inp.H1 - 1}: that interval is the whole gap there."
         )
     out.append(text)
+    p0, m0 = inp.table1_p, inp.table1_M
+    if p0 in g["p"] and m0 in Ms:
+        cell = dd[Ms.index(m0)][g["p"].index(p0)]
+        t1 = inp.table1["montecarlo"]
+        out.append(
+            f"With {g['seeds_per_point']} seeds a point, the DD-P medians are noisy: at "
+            f"p = {p0:g}, M = {m0} the grid gives {cell:.2f}, Table 1's {t1['seeds']} seeds "
+            f"give a median of {t1['dd-p']['J1']['p50']:.2f} (5-95 %: "
+            f"{t1['dd-p']['J1']['p5']:.2f}-{t1['dd-p']['J1']['p95']:.2f}). Read the trends, "
+            "not single cells."
+        )
     return [x for t in out for x in (t, "")]
 
 

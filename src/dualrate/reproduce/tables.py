@@ -208,7 +208,7 @@ def mismatch(
     reference: MemoReference | None = None,
 ) -> Mismatch:
     """Run DI-P for every ``(r, q)`` on ``realisation``."""
-    ref = reference or MemoReference(sc.reference)
+    ref = reference if reference is not None else MemoReference(sc.reference)
     W = [
         [
             simulate(
