@@ -33,6 +33,8 @@ import numpy as np
 from dualrate.config import ControllerConfig
 from dualrate.network.loss import Bernoulli
 from dualrate.network.model import NetworkModel
+from dualrate.plant import Plant
+from dualrate.reproduce.fastplant import CachedPlant
 from dualrate.scenarios import Scenario
 from dualrate.simulate import SimulationResult, simulate
 from dualrate.simulate.reference import System
@@ -145,7 +147,22 @@ def fast_system(
 ) -> System:
     """``sc.system(...)`` with a remembering reference (see :class:`MemoReference`)."""
     ref = reference if reference is not None else MemoReference(sc.reference)
-    return System(config or sc.config, sc.plant(q, r), sc.model, ref)
+    return System(config or sc.config, _cached(sc, q, r), _cached(sc, 0.0, 0.0), ref)
+
+
+_PLANTS: dict[tuple[int, float, float], tuple[Plant, CachedPlant]] = {}
+
+
+def _cached(sc: Scenario, q: float | None, r: float | None) -> CachedPlant:
+    """The scenario's plant for ``(q, r)`` (the model for ``(0, 0)``), kept for reuse."""
+    qq = sc.mismatch[0] if q is None else q
+    rr = sc.mismatch[1] if r is None else r
+    key = (id(sc.model), qq, rr)
+    hit = _PLANTS.get(key)
+    if hit is None or hit[0] is not sc.model:
+        plant = sc.model if (qq, rr) == (0.0, 0.0) else sc.model.with_mismatch(qq, rr)
+        hit = _PLANTS[key] = (sc.model, CachedPlant.of(plant))
+    return hit[1]
 
 
 _SCENARIO: Scenario | None = None
