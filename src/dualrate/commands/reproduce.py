@@ -27,8 +27,8 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--grid-seeds",
         type=int,
-        default=8,
-        help="independent realisations per point of the p x M study (default 8)",
+        default=16,
+        help="independent realisations per point of the p x M study (default 16)",
     )
     p.add_argument(
         "--mismatch-seeds",
