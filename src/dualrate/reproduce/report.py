@@ -355,9 +355,9 @@ def grid_notes(inp: ReportInputs) -> list[str]:
     h = inp.table1_h["montecarlo"]["di-p"]["J1"]
     if h["p5"] >= 99.99:
         text += (
-            f" With H = M + 1 = {inp.H1} (table above) DI-P's J1 is {h['p5']:.2f} or more in "
-            f"at least 95 % of the {inp.table1_h['montecarlo']['seeds']} seeds at "
-            f"M = {inp.H1 - 1}: that interval is the whole gap there."
+            f" With H = M + 1 = {inp.H1} (table above), at M = {inp.H1 - 1}, the 5 % point of "
+            f"DI-P's J1 over {inp.table1_h['montecarlo']['seeds']} seeds is {h['p5']:.2f}: "
+            "that interval is the whole gap there."
         )
     out.append(text)
     p0, m0 = inp.table1_p, inp.table1_M
@@ -365,11 +365,11 @@ def grid_notes(inp: ReportInputs) -> list[str]:
         cell = dd[Ms.index(m0)][g["p"].index(p0)]
         t1 = inp.table1["montecarlo"]
         out.append(
-            f"With {g['seeds_per_point']} seeds a point, the DD-P medians are noisy: at "
-            f"p = {p0:g}, M = {m0} the grid gives {cell:.2f}, Table 1's {t1['seeds']} seeds "
-            f"give a median of {t1['dd-p']['J1']['p50']:.2f} (5-95 %: "
-            f"{t1['dd-p']['J1']['p5']:.2f}-{t1['dd-p']['J1']['p95']:.2f}). Read the trends, "
-            "not single cells."
+            f"A check of the grid's sampling: at p = {p0:g}, M = {m0} its DD-P median over "
+            f"{g['seeds_per_point']} seeds is {cell:.2f}, Table 1's over {t1['seeds']} seeds "
+            f"{t1['dd-p']['J1']['p50']:.2f}, with a 5-95 % spread of "
+            f"{t1['dd-p']['J1']['p5']:.2f}-{t1['dd-p']['J1']['p95']:.2f} per realisation. "
+            "Single DD-P cells carry that sampling error; read the trends."
         )
     return [x for t in out for x in (t, "")]
 
