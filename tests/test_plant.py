@@ -94,3 +94,21 @@ def test_rejects_improper_and_discrete() -> None:
         Plant.from_tf([1.0, 1.0], [1.0, 2.0])
     with pytest.raises(ValueError, match="continuous"):
         Plant(control.tf([1.0], [1.0, 0.5], 0.1))
+
+
+def test_discretisations_are_remembered(linear_plant: Plant) -> None:
+    assert linear_plant.discretise(0.1) is linear_plant.discretise(0.1)
+    assert linear_plant.discretise(0.1) is not linear_plant.discretise(0.2)
+
+
+def test_vectorised_reference_sampling_matches_scalar_calls() -> None:
+    from dualrate.references import FilteredSteps, Sinusoid, Table, sample
+
+    ts = np.linspace(-1.0, 12.0, 2001)
+    for ref in (
+        FilteredSteps((0.0, 5.0), (0.05, -0.05), 0.5, 2),
+        FilteredSteps((1.0,), (1.0,), 0.0, 1),
+        Sinusoid(0.05, 0.1, 0.3, 0.01, 2.0),
+        Table((0.0, 1.0, 3.0), (0.0, 0.05, -0.05)),
+    ):
+        assert_allclose(sample(ref, ts), [ref(float(t)) for t in ts], rtol=0, atol=1e-15)

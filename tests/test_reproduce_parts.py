@@ -11,7 +11,7 @@ from numpy.testing import assert_allclose
 from dualrate.errors import InputError
 from dualrate.references import Sinusoid
 from dualrate.reproduce import lissajous, tables
-from dualrate.reproduce.montecarlo import MemoReference, fast_system, run_seeds
+from dualrate.reproduce.montecarlo import fast_system, run_seeds
 from dualrate.scenarios import load_scenario
 from dualrate.scenarios.loader import _parse
 from dualrate.simulate import simulate
@@ -110,11 +110,6 @@ def test_mismatch_reference_is_the_unmismatched_response() -> None:
     assert m.table2()["J3"][1][1] == 0.0
 
 
-def test_memo_reference_wraps_any_callable() -> None:
-    r = MemoReference(lambda t: 2 * t)
-    assert r(1.5) == 3.0 and r(1.5) == 3.0
-
-
 def test_lissajous_axes_follow_their_own_references(lis: lissajous.Lissajous) -> None:
     sc = load_scenario("lissajous")
     assert sc.reference_y is not None
@@ -122,29 +117,6 @@ def test_lissajous_axes_follow_their_own_references(lis: lissajous.Lissajous) ->
         res = axis["nominal"]
         assert_allclose(res.r[::997], [ref(float(t)) for t in res.t[::997]], rtol=0, atol=1e-15)
     assert np.abs(lis.x["nominal"].y - lis.y["nominal"].y).max() > 0.01
-
-
-@pytest.mark.parametrize("saturation", [None, 1.0, 0.05])
-def test_cached_plant_actuates_like_the_plant(saturation: float | None) -> None:
-    from dualrate.plant import Plant
-    from dualrate.reproduce.fastplant import CachedPlant
-
-    plant = Plant.from_tf([6.3], [1.0, 17.7, 0.0], saturation=saturation)
-    fast = CachedPlant.of(plant)
-    us = [0.0, -0.0, 1.0, -1.0, 0.05, -0.05, 3.0, -3.0, 1e-300, *np.linspace(-2, 2, 101)]
-    for u in us:
-        assert fast.actuate(float(u)) == plant.actuate(float(u))
-        assert fast.actuate(np.float64(u)) == plant.actuate(np.float64(u))
-
-
-def test_cached_plant_keeps_the_dead_zone() -> None:
-    from dualrate.plant import Plant
-    from dualrate.reproduce.fastplant import CachedPlant
-
-    plant = Plant.from_tf([6.3], [1.0, 17.7, 0.0], saturation=1.0, dead_zone=0.06)
-    fast = CachedPlant.of(plant)
-    for u in (0.03, -0.5, 2.0):
-        assert fast.actuate(u) == plant.actuate(u)
 
 
 def test_fast_system_with_mismatch_changes_no_number() -> None:

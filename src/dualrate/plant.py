@@ -215,11 +215,22 @@ class Plant:
         return int(self.ss.nstates)
 
     def discretise(self, dt: float) -> Discrete:
-        """ZOH discretisation at period ``dt`` (seconds), via :func:`control.c2d`."""
+        """ZOH discretisation at period ``dt`` (seconds), via :func:`control.c2d`.
+
+        Each period is discretised once per plant and remembered.
+        """
         if not dt > 0:
             raise ValueError("dt: must be positive")
-        d = control.c2d(self.ss, dt, method="zoh")
-        return Discrete(dt, np.asarray(d.A), np.asarray(d.B), np.asarray(d.C))
+        cache = self._discretisations
+        d = cache.get(dt)
+        if d is None:
+            c = control.c2d(self.ss, dt, method="zoh")
+            d = cache[dt] = Discrete(dt, np.asarray(c.A), np.asarray(c.B), np.asarray(c.C))
+        return d
+
+    @cached_property
+    def _discretisations(self) -> dict[float, Discrete]:
+        return {}
 
     def actuate(self, u: float | FloatArray) -> float | FloatArray:
         """Effective input for a commanded action ``u``."""

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,6 +56,21 @@ class FilteredSteps:
             prev = lv
         return out
 
+    def sample(self, ts: np.ndarray) -> np.ndarray:
+        """``r`` at every instant of ``ts`` (same closed form, vectorised)."""
+        out = np.zeros_like(ts, dtype=float)
+        prev = 0.0
+        for ti, lv in zip(self.times, self.levels, strict=True):
+            s = np.maximum(ts - ti, 0.0)
+            if self.filter_tau == 0:
+                g = np.ones_like(s)
+            else:
+                a = s / self.filter_tau
+                g = 1 - np.exp(-a) if self.order == 1 else 1 - (1 + a) * np.exp(-a)
+            out += np.where(ts >= ti, (lv - prev) * g, 0.0)
+            prev = lv
+        return out
+
 
 @dataclass(frozen=True)
 class Sinusoid:
@@ -73,6 +88,12 @@ class Sinusoid:
             2 * math.pi * self.frequency * t + self.phase
         )
 
+    def sample(self, ts: np.ndarray) -> np.ndarray:
+        """``r`` at every instant of ``ts``."""
+        w = np.minimum(1.0, ts / self.ramp) if self.ramp > 0 else 1.0
+        phase = 2 * np.pi * self.frequency * ts + self.phase
+        return self.offset + w * self.amplitude * np.sin(phase)
+
 
 @dataclass(frozen=True)
 class Table:
@@ -83,6 +104,10 @@ class Table:
 
     def __call__(self, t: float) -> float:
         return float(np.interp(t, self.t, self.r))
+
+    def sample(self, ts: np.ndarray) -> np.ndarray:
+        """``r`` at every instant of ``ts``."""
+        return np.interp(ts, self.t, self.r)
 
     @classmethod
     def read_csv(cls, path: str | Path) -> Table:
@@ -113,6 +138,14 @@ class Table:
         return cls(tuple(ts), tuple(rs))
 
 
-def sample(reference: FilteredSteps | Sinusoid | Table, times: Sequence[float]) -> list[float]:
-    """``r`` at each of ``times``."""
-    return [reference(float(t)) for t in times]
+def sample(reference: Callable[[float], float], times: Sequence[float] | np.ndarray) -> np.ndarray:
+    """``r`` at each of ``times``; vectorised for the built-in references.
+
+    >>> sample(FilteredSteps((0.0,), (1.0,), 0.5, 1), [0.0, 0.5]).round(4).tolist()
+    [0.0, 0.6321]
+    """
+    ts = np.asarray(times, dtype=float)
+    vec = getattr(reference, "sample", None)
+    if vec is not None:
+        return np.asarray(vec(ts), dtype=float)
+    return np.array([reference(float(t)) for t in ts], dtype=float)

@@ -59,7 +59,6 @@ def _check(args: argparse.Namespace) -> None:
 def run(args: argparse.Namespace) -> int:
     _check(args)
     from dualrate.reproduce import figures, lissajous, report, tables
-    from dualrate.reproduce.montecarlo import MemoReference
     from dualrate.scenarios import load_scenario
 
     t_start = time.perf_counter()
@@ -74,7 +73,7 @@ def run(args: argparse.Namespace) -> int:
     lis_sc = load_scenario(args.lissajous)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    ref = MemoReference(sc.reference)
+    ref = sc.reference
     t0 = time.perf_counter()
 
     real = sc.realise()

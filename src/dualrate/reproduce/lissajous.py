@@ -19,7 +19,7 @@ import numpy as np
 from dualrate.errors import InputError
 from dualrate.network.realisation import Realisation
 from dualrate.references import Sinusoid
-from dualrate.reproduce.montecarlo import MemoReference, fast_system
+from dualrate.reproduce.montecarlo import fast_system
 from dualrate.scenarios import Scenario
 from dualrate.simulate import SimulationResult, simulate
 
@@ -74,7 +74,7 @@ def run(sc: Scenario, realisation: Realisation | None = None) -> Lissajous:
     real = realisation if realisation is not None else sc.realise()
     out: dict[str, dict[str, SimulationResult]] = {"x": {}, "y": {}}
     for axis, ref in (("x", sc.reference), ("y", sc.reference_y)):
-        system = fast_system(sc, reference=MemoReference(ref))
+        system = fast_system(sc, reference=ref)
         for name in LISSAJOUS_STRATEGIES:
             out[axis][name] = simulate(system, name, real, duration=sc.duration)
     period = None

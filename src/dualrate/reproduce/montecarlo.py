@@ -34,7 +34,6 @@ from dualrate.config import ControllerConfig
 from dualrate.network.loss import Bernoulli
 from dualrate.network.model import NetworkModel
 from dualrate.plant import Plant
-from dualrate.reproduce.fastplant import CachedPlant
 from dualrate.scenarios import Scenario
 from dualrate.simulate import SimulationResult, simulate
 from dualrate.simulate.reference import System
@@ -111,49 +110,23 @@ def config_variant(sc: Scenario, *, M: int | None = None, H: int | None = None) 
     return replace(cfg, **kw)  # type: ignore[arg-type]
 
 
-class MemoReference(dict[float, float]):
-    """A reference ``r(t)`` that remembers its values.
-
-    Every run of a study samples the same reference at the same instants (every basic
-    period), and evaluating it dominated the cost of a run; remembering the values makes
-    the repeated runs cheaper and changes no number. A call is a dictionary look-up
-    (``dict.__getitem__``, in C); a new instant is computed once by ``__missing__``.
-
-    >>> from dualrate.references import FilteredSteps
-    >>> r = MemoReference(FilteredSteps((0.0,), (1.0,), 0.5, 1))
-    >>> r(0.5) == r.reference(0.5), len(r)
-    (True, 1)
-    """
-
-    def __init__(self, reference: Callable[[float], float]) -> None:
-        super().__init__()
-        self.reference = reference
-
-    def __missing__(self, t: float) -> float:
-        v = self.reference(t)
-        self[t] = v
-        return v
-
-    __call__ = dict.__getitem__
-
-
 def fast_system(
     sc: Scenario,
     *,
     config: ControllerConfig | None = None,
     q: float | None = None,
     r: float | None = None,
-    reference: MemoReference | None = None,
+    reference: Callable[[float], float] | None = None,
 ) -> System:
-    """``sc.system(...)`` with a remembering reference (see :class:`MemoReference`)."""
-    ref = reference if reference is not None else MemoReference(sc.reference)
+    """``sc.system(...)`` with the plants kept for reuse (their discretisations are remembered)."""
+    ref = reference if reference is not None else sc.reference
     return System(config or sc.config, _cached(sc, q, r), _cached(sc, 0.0, 0.0), ref)
 
 
-_PLANTS: dict[tuple[int, float, float], tuple[Plant, CachedPlant]] = {}
+_PLANTS: dict[tuple[int, float, float], tuple[Plant, Plant]] = {}
 
 
-def _cached(sc: Scenario, q: float | None, r: float | None) -> CachedPlant:
+def _cached(sc: Scenario, q: float | None, r: float | None) -> Plant:
     """The scenario's plant for ``(q, r)`` (the model for ``(0, 0)``), kept for reuse."""
     qq = sc.mismatch[0] if q is None else q
     rr = sc.mismatch[1] if r is None else r
@@ -161,19 +134,19 @@ def _cached(sc: Scenario, q: float | None, r: float | None) -> CachedPlant:
     hit = _PLANTS.get(key)
     if hit is None or hit[0] is not sc.model:
         plant = sc.model if (qq, rr) == (0.0, 0.0) else sc.model.with_mismatch(qq, rr)
-        hit = _PLANTS[key] = (sc.model, CachedPlant.of(plant))
+        hit = _PLANTS[key] = (sc.model, plant)
     return hit[1]
 
 
 _SCENARIO: Scenario | None = None
-_REFERENCE: MemoReference | None = None
+_REFERENCE: Callable[[float], float] | None = None
 _NOMINAL: dict[tuple[ControllerConfig, float], SimulationResult] = {}
 
 
 def _init(sc: Scenario) -> None:
     global _SCENARIO, _REFERENCE
     _SCENARIO = sc
-    _REFERENCE = MemoReference(sc.reference)
+    _REFERENCE = sc.reference
     _NOMINAL.clear()
 
 
@@ -214,7 +187,7 @@ def pool_map(
     """``[fn(item) for item in items]`` on a process pool whose workers know ``sc``.
 
     ``fn`` must be a module-level function; inside it, :func:`worker_scenario` and
-    :func:`worker_reference` give the scenario and its remembering reference.
+    :func:`worker_reference` give the scenario and its reference.
     ``workers`` 1 runs in this process; ``progress`` labels a tqdm bar on stderr.
     """
     workers = default_workers() if workers is None else workers
@@ -253,8 +226,8 @@ def worker_scenario() -> Scenario:
     return _SCENARIO
 
 
-def worker_reference() -> MemoReference:
-    """The remembering reference of the current :func:`pool_map` worker."""
+def worker_reference() -> Callable[[float], float]:
+    """The reference of the current :func:`pool_map` worker."""
     if _REFERENCE is None:
         raise RuntimeError("not inside a pool_map worker")
     return _REFERENCE

@@ -11,7 +11,7 @@ study uses its own independent seeds ``SeedSequence([seed, g]).generate_state(S)
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -23,7 +23,6 @@ from dualrate.network.realisation import Realisation
 from dualrate.references import FilteredSteps
 from dualrate.reproduce.montecarlo import (
     Job,
-    MemoReference,
     Summary,
     band,
     config_variant,
@@ -136,7 +135,7 @@ def run_default(
     realisation: Realisation,
     *,
     H: int | None = None,
-    reference: MemoReference | None = None,
+    reference: Callable[[float], float] | None = None,
 ) -> dict[str, SimulationResult]:
     """Nominal, DD-NP, DD-P and DI-P on one realisation."""
     cfg = config_variant(sc, H=H) if H is not None else None
@@ -205,10 +204,10 @@ def mismatch(
     q: Sequence[float] = paper_values.Q_VALUES,
     r: Sequence[float] = paper_values.R_VALUES,
     *,
-    reference: MemoReference | None = None,
+    reference: Callable[[float], float] | None = None,
 ) -> Mismatch:
     """Run DI-P for every ``(r, q)`` on ``realisation``."""
-    ref = reference if reference is not None else MemoReference(sc.reference)
+    ref = reference if reference is not None else sc.reference
     W = [
         [
             simulate(

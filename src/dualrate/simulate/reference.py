@@ -27,6 +27,7 @@ from dualrate.messages import Measurement
 from dualrate.network.realisation import Realisation
 from dualrate.nodes import Actuator, RemoteController
 from dualrate.plant import Plant, Segments
+from dualrate.references import sample
 from dualrate.simulate.result import SimulationResult
 from dualrate.strategies import BASELINES, get
 
@@ -149,7 +150,7 @@ def simulate(
         sources.append(act.source)
 
     t = np.arange(n_steps, dtype=np.float64) * tm.t
-    r = np.array([system.reference(float(v)) for v in t])
+    r = sample(system.reference, t)
     return SimulationResult(
         strategy, t, r, y[:n_steps], u[:n_steps], tuple(sources), real.truncated(n_periods), tm.NT
     )
