@@ -27,8 +27,8 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--grid-seeds",
         type=int,
-        default=16,
-        help="independent realisations per point of the p x M study (default 16)",
+        default=40,
+        help="independent realisations per point of the p x M study (default 40)",
     )
     p.add_argument(
         "--mismatch-seeds",
