@@ -124,7 +124,7 @@ def test_paper_relay_losses_delays_and_clean_exit(tmp_path: Path) -> None:
         rtt = exchange(port, n, nt * scale)
         code, err = terminate(p)
     assert code == 0, err
-    assert len(err.strip().splitlines()) == 1  # the one-line summary
+    assert len(err.strip().splitlines()) == 1, err  # the one-line summary
     recs = [json.loads(line) for line in log.read_text().splitlines()]
     lr = [r for r in recs if r["direction"] == "lr"]
     rl = [r for r in recs if r["direction"] == "rl"]
@@ -133,20 +133,22 @@ def test_paper_relay_losses_delays_and_clean_exit(tmp_path: Path) -> None:
     real = sc.realise(seed, n_periods=n)
     np.testing.assert_array_equal([r["action"] == "lost" for r in lr], real.lr_lost)
     # rl: the echo answers every delivered measurement; losses follow the rl stream
-    assert len(rl) == n - int(real.lr_lost.sum())
+    assert len(rl) == n - int(real.lr_lost.sum()), (len(rl), n, int(real.lr_lost.sum()))
     offline = Impairer(link_impairments(sc)["rl"], "rl", seed, time_scale=scale)
     expected = [offline.process(b"x", 0.0)[0].lost for _ in rl]
     assert [r["action"] == "lost" for r in rl] == expected
     # the local got exactly the answers the relay forwarded, and nothing twice
-    assert len(rtt) == expected.count(False) and all(len(v) == 1 for v in rtt.values())
+    assert len(rtt) == expected.count(False), (len(rtt), expected.count(False))
+    assert all(len(v) == 1 for v in rtt.values())
     assert 0.3 < len(rtt) / n < 0.7  # about 0.7 * 0.7 = 0.49
     # round trips: the law's range [0.04, 0.08] s scaled, plus scheduling slack
     x = np.array([v[0] for v in rtt.values()])
     # (the hold is a hard lower bound; above, a loaded 2-core machine adds scheduling delay,
     # so the upper bound is checked on the 90th percentile, and loosely on the maximum)
-    assert x.min() >= 0.04 * scale - 1e-4
-    assert np.percentile(x, 90) <= 0.08 * scale + 0.005
-    assert x.max() <= 0.08 * scale + 0.05
+    seen = f"round trips min {x.min():.4f} p90 {np.percentile(x, 90):.4f} max {x.max():.4f} s"
+    assert x.min() >= 0.04 * scale - 1e-4, seen
+    assert np.percentile(x, 90) <= 0.08 * scale + 0.005, seen
+    assert x.max() <= 0.08 * scale + 0.05, seen
     # the logged holds match the law's halves
     held = np.array([r["delay_ms"] for r in recs if r["delay_ms"] is not None])
     assert held.min() >= 20.0 and held.max() <= 40.0
