@@ -222,18 +222,18 @@ def test_duplication_and_corruption_reach_the_local(tmp_path: Path) -> None:
                     got.append(c.recv(65535))
                 except TimeoutError:
                     break
-        end = time.monotonic() + 0.5
+        end = time.monotonic() + 0.5  # the whole window: a loaded machine can pause
         while time.monotonic() < end:
             try:
                 got.append(c.recv(65535))
             except TimeoutError:
-                break
+                continue
         c.close()
         code, err = terminate(p)
     assert code == 0, err
     recs = [json.loads(line) for line in log.read_text().splitlines()]
     rl_sent = [r for r in recs if r["direction"] == "rl"]
-    assert len(got) == len(rl_sent)  # every emission towards the local arrived
+    assert len(got) == len(rl_sent), (len(got), len(rl_sent))  # every emission arrived
     assert len(got) > 30  # duplicates on both links
     bad = [g for g in got if g != payload]
     assert bad  # corrupted on either link
