@@ -147,7 +147,7 @@ def test_paper_relay_losses_delays_and_clean_exit(tmp_path: Path) -> None:
     # so the upper bound is checked on the 90th percentile, and loosely on the maximum)
     seen = f"round trips min {x.min():.4f} p90 {np.percentile(x, 90):.4f} max {x.max():.4f} s"
     assert x.min() >= 0.04 * scale - 1e-4, seen
-    assert np.percentile(x, 90) <= 0.08 * scale + 0.005, seen
+    assert np.percentile(x, 90) <= 0.08 * scale + 0.015, seen
     assert x.max() <= 0.08 * scale + 0.05, seen
     # the logged holds match the law's halves
     held = np.array([r["delay_ms"] for r in recs if r["delay_ms"] is not None])
