@@ -31,7 +31,7 @@ def test_unknown_cells_are_nan(tmp_path: Path) -> None:
     assert_array_equal(tr.lr_lost, [0.0, np.nan, 1.0, 0.0])
     assert_array_equal(tr.rl_lost, [0.0, 1.0, np.nan, 0.0])
     assert_array_equal(tr.tau, [0.05, np.nan, 0.061, np.nan])
-    assert_allclose(tr.delays, [0.05, 0.061])
+    assert_allclose(tr.delays, [0.05])  # 0.061 answered a lost measurement: not the network
 
 
 @pytest.mark.parametrize(
@@ -122,7 +122,7 @@ def test_written_trace_round_trips_through_fit_network(
     } <= doc.keys()
     d = doc["delay"]
     assert d["model"] == "shifted-exponential" and {"eta", "phi", "gamma", "ks"} <= d.keys()
-    n_rt = int(np.isfinite(real.tau).sum())
+    n_rt = int((np.isfinite(real.tau) & ~real.lr_lost).sum())  # network round trips only
     assert d["n"] == n_rt
     assert_allclose(d["eta"], 0.04, atol=1e-9)
     assert_allclose(d["truncated"]["phi"], 0.01, rtol=5 / np.sqrt(n_rt))

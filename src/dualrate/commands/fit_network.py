@@ -35,7 +35,7 @@ def register(sub: Any) -> None:
 def fit_trace(path: str, *, em: bool = True) -> tuple[Trace, NetworkFit]:
     """Read and fit a trace; fitting problems become :class:`InputError` on the file."""
     trace = Trace.read_csv(path)
-    if not np.isfinite(trace.tau).any():
+    if not np.isfinite(trace.network_tau).any():
         raise InputError(path, "tau", "no completed round trip to fit")
     for col, arr in (("lr_lost", trace.lr_lost), ("rl_lost", trace.rl_lost)):
         if not np.isfinite(arr).any():

@@ -69,7 +69,7 @@ def fit_network(trace: Trace, *, em: bool = True, max_iter: int = 200) -> Networ
     """
     return NetworkFit(
         len(trace),
-        fit_delay(trace.tau),
+        fit_delay(trace.network_tau),
         fit_link(trace.lr_lost, em=em, max_iter=max_iter),
         fit_link(trace.rl_lost, em=em, max_iter=max_iter),
     )

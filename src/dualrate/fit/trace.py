@@ -69,9 +69,19 @@ class Trace:
         return self.lr_lost if name == "lr" else self.rl_lost
 
     @property
+    def network_tau(self) -> FloatArray:
+        """``tau`` with NaN where the measurement is known to be lost.
+
+        In such a period the remote answered from its estimates at its waiting time
+        (tau^lr_max), so the arrival time measures that wait, not the network's round trip.
+        """
+        return np.where(self.lr_lost == 1.0, np.nan, self.tau)
+
+    @property
     def delays(self) -> FloatArray:
-        """The completed round trips, s (the finite entries of ``tau``)."""
-        return self.tau[np.isfinite(self.tau)]
+        """The network's completed round trips, s (finite entries of :attr:`network_tau`)."""
+        t = self.network_tau
+        return t[np.isfinite(t)]
 
     @classmethod
     def from_realisation(cls, real: Realisation, source: str = "") -> Trace:
