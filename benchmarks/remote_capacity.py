@@ -28,10 +28,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from dualrate.runtime.blackchannel import BlackChannel, Rejected
 from dualrate.runtime.keys import load_key, write_key
 from dualrate.runtime.protocol import CONTROL, MAX_SIZE, Datagram, encode
 from dualrate.runtime.realtime import enter_realtime
-from dualrate.runtime.receiver import Receiver
 
 
 def sender(
@@ -52,7 +52,7 @@ def sender(
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
     sock.connect(addr)
     sock.setblocking(False)
-    rx = Receiver(key, CONTROL)
+    rx = BlackChannel(key, CONTROL)
     session = 1000 + index
     n = len(plant_ids)
     n_periods = int(seconds / NT)
@@ -70,12 +70,14 @@ def sender(
                 data = sock.recv(MAX_SIZE + 1)
             except (BlockingIOError, ConnectionRefusedError):
                 return
-            d = rx.accept(data)
-            if d is not None:
-                if d.measured:
-                    measured += 1
-                else:
-                    estimated += 1
+            try:
+                d = rx.accept(data)
+            except Rejected:
+                continue
+            if d.measured:
+                measured += 1
+            else:
+                estimated += 1
 
     for k in range(n_periods):
         for i in order:

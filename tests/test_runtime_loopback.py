@@ -134,7 +134,7 @@ def test_loopback_run_per_strategy(strategy: str) -> None:
     # no impairment: every measurement answered within its period, by the right plant
     assert st["packets"]["sent_lr"] == 20 and st["packets"]["applied_rl"] == 20
     assert st["sources"] == {"actual": 20}
-    assert st["receiver"]["rejected"] == {}
+    assert st["rejected"] == {} and st["accepted"] == st["received"] == 20
     # sanity only (shared machine, two loops in one process): actuations at p99 within
     # half a fast period (12.5 ms of wall time here)
     assert st["lateness_ms"]["p99"] < 0.5 * sc.config.timing.T * SCALE * 1e3
@@ -270,7 +270,11 @@ def test_absent_remote_runs_on_fallback_and_exits_2(tmp_path: Path) -> None:
         port = s.getsockname()[1]
     res = run_local(tmp_path, f"127.0.0.1:{port}", "di-p", 2.0, "--insecure")
     assert res.returncode == 2
-    assert res.stderr.count("\n") == 1 and "fallback" in res.stderr
+    lines = res.stderr.splitlines()
+    assert "--remote: address" in lines[-1] and "fallback" in lines[-1]
+    assert "NOT authenticated" in lines[0]
+    # the change of state is logged with k and the mode: H = 3 periods on the estimates
+    assert "k=3 " in lines[1] and "fallback 'hold'" in lines[1] and len(lines) == 3
     st = json.loads((tmp_path / "local.json").read_text())
     assert st["periods"] == 10 and st["packets"]["recv_rl"] == 0
     assert st["packets"]["refused_icmp"] > 0

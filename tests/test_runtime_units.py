@@ -7,12 +7,12 @@ import pytest
 from numpy.testing import assert_allclose
 
 from dualrate.errors import InputError
+from dualrate.runtime.blackchannel import BlackChannel, Rejected
 from dualrate.runtime.clock import ScaledClock
 from dualrate.runtime.keys import load_key, write_key
 from dualrate.runtime.netaddr import parse_addr
 from dualrate.runtime.plant_io import SimulatedPlant, trajectory
 from dualrate.runtime.protocol import CONTROL, MEASUREMENT, Datagram, decode, encode
-from dualrate.runtime.receiver import Receiver
 from dualrate.runtime.remote import RemoteServer
 from dualrate.scenarios import load_scenario
 from dualrate.strategies import get
@@ -77,16 +77,20 @@ def _control(plant_id: int = 1, k: int = 0) -> Datagram:
     )
 
 
-def test_receiver_counts_each_refusal_by_reason() -> None:
-    rx = Receiver(KEY, CONTROL, plant_id=1)
+def test_receive_path_counts_each_refusal_by_reason() -> None:
+    rx = BlackChannel(KEY, CONTROL, plant_id=1)
     good = encode(_control(), KEY)
-    assert rx.accept(good) is not None
-    rx.accept(good[:-1] + bytes([good[-1] ^ 1]))  # tag
-    rx.accept(encode(_control(), None))  # insecure packet on a keyed link
-    rx.accept(encode(_control(plant_id=2), KEY))  # another plant's packet
-    rx.accept(b"\x00" * 10)  # size
-    assert rx.accepted == 1
-    assert dict(rx.rejected) == {"tag": 1, "insecure": 1, "unexpected": 1, "size": 1}
+    assert rx.accept(good).k == 0
+    for bad in (
+        good[:-1] + bytes([good[-1] ^ 1]),  # tag
+        encode(_control(), None),  # insecure packet on a keyed link
+        encode(_control(plant_id=2), KEY),  # another plant's packet
+        b"\x00" * 10,  # size
+    ):
+        with pytest.raises(Rejected):
+            rx.accept(bad)
+    assert rx.stats.accepted == 1 and rx.stats.received == 5
+    assert rx.stats.rejected == {"tag": 1, "insecure": 1, "plant": 1, "size": 1}
 
 
 # -- simulated plant -------------------------------------------------------------------
@@ -193,13 +197,15 @@ def test_remote_sends_the_estimated_packet_when_the_wait_expires() -> None:
     assert srv.plants[key].stale == 1
 
 
-def test_remote_keeps_plants_and_sessions_apart() -> None:
+def test_remote_keeps_plants_apart_and_follows_a_new_session() -> None:
     srv, sock = _server()
     srv.on_datagram(_meas(0, plant_id=1), ("127.0.0.1", 4001), arrival=0.0)
     srv.on_datagram(_meas(0, plant_id=2), ("127.0.0.1", 4002), arrival=0.0)
     srv.on_datagram(_meas(0, plant_id=1, session=78), ("127.0.0.1", 4003), arrival=0.0)
-    assert len(srv.plants) == 3
+    assert sorted(srv.plants) == [(1, 78), (2, 77)]  # plant 1 restarted: session 77 dropped
     assert [a for _, a in sock.sent] == [("127.0.0.1", p) for p in (4001, 4002, 4003)]
+    srv.on_datagram(_meas(1, plant_id=1), ("127.0.0.1", 4001), arrival=0.2)
+    assert len(sock.sent) == 3 and srv.channel.stats.rejected == {"old-session": 1}
 
 
 def test_remote_packets_equal_the_sans_io_controller() -> None:
@@ -220,5 +226,5 @@ def test_remote_packets_equal_the_sans_io_controller() -> None:
 def test_measurement_kind_is_expected_at_the_remote() -> None:
     srv, sock = _server()
     srv.on_datagram(encode(_control(), KEY), ("127.0.0.1", 4000), arrival=0.0)
-    assert sock.sent == [] and srv.receiver.rejected["unexpected"] == 1
-    assert srv.receiver.kind == MEASUREMENT
+    assert sock.sent == [] and srv.channel.stats.rejected == {"direction": 1}
+    assert srv.channel.expect_kind == MEASUREMENT

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -37,7 +38,12 @@ def register(sub: Any) -> None:
     p.add_argument("--duration", type=float, required=True, help="scenario seconds")
     p.add_argument("--time-scale", type=float, default=1.0, help="wall s per scenario s")
     p.add_argument("--log", required=True, help="CSV, one row per sensor period")
-    p.add_argument("--stats", required=True, help="JSON statistics")
+    p.add_argument(
+        "--stats",
+        required=True,
+        help="JSON statistics: received, accepted, rejected by reason, applied by source, ... "
+        "(written on every exit, SIGTERM included)",
+    )
     p.add_argument(
         "--trace",
         default=None,
@@ -94,7 +100,10 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(opt, "file", f"folder {str(parent)!r} does not exist")
     if not 0 <= args.rt_priority <= 99:
         raise InputError("--rt-priority", "priority", "must be in 0..99")
+    stop = StopFlag().install()
     sock = connect_udp(addr, "--remote")
+    if key is None:
+        print("dualrate local: --insecure: packets are NOT authenticated", file=sys.stderr)
     plant = SimulatedPlant(sc.plant())
     clock = ScaledClock(args.time_scale, time.monotonic() + 0.02)
     node = LocalNode(
@@ -108,20 +117,20 @@ def run(args: argparse.Namespace) -> int:
         clock,
         plant_id=args.plant_id,
     )
-    stop = StopFlag().install()
     sched = enter_realtime(args.rt_priority)
     try:
-        report = node.run(args.duration, stop)
+        node.run(args.duration, stop)
     finally:
         sock.close()
+        report = node.report()
+        stats = dict(report.stats, remote=f"{addr[0]}:{addr[1]}", scenario=sc.name, scheduler=sched)
+        Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n")
     report.write_log(args.log)
     report.realisation().write_csv(args.trace or trace_path(args.log))
     if args.fine_log:
         write_fine_log(args.fine_log, sc, report, args.duration)
-    stats = dict(report.stats, remote=f"{addr[0]}:{addr[1]}", scenario=sc.name, scheduler=sched)
-    Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n")
     if not report.stats["remote_answered"] and report.records:
-        refused = report.stats["receiver"]["rejected"]
+        refused = report.stats["rejected"]
         why = (
             f" ({sum(refused.values())} datagrams refused: {', '.join(sorted(refused))})"
             if refused

@@ -29,7 +29,12 @@ def register(sub: Any) -> None:
     p.add_argument("--strategy", default="di-p", choices=list(STRATEGIES), help="default di-p")
     p.add_argument("--listen", required=True, help="HOST:PORT to bind (port 0: any free port)")
     add_key_arguments(p)
-    p.add_argument("--stats", default=None, help="write statistics JSON here on exit")
+    p.add_argument(
+        "--stats",
+        default=None,
+        help="write statistics JSON here on every exit (SIGTERM included): received, "
+        "accepted, rejected by reason, applied, ...",
+    )
     p.add_argument("--time-scale", type=float, default=1.0, help="wall s per scenario s")
     p.add_argument(
         "--wait-lr",
@@ -60,10 +65,10 @@ def run(args: argparse.Namespace) -> int:
             raise InputError("--wait-lr", "tau_lr_max", "must be in (0, NT)")
         wait = args.wait_lr
     key = key_from_args(args)
+    stop = StopFlag().install()
     sock = bind_udp(parse_addr(args.listen, "--listen"), "--listen")
     if not 0 <= args.rt_priority <= 99:
         raise InputError("--rt-priority", "priority", "must be in 0..99")
-    stop = StopFlag().install()
     sched = enter_realtime(args.rt_priority)
     server = RemoteServer(
         sc.config,
@@ -77,6 +82,8 @@ def run(args: argparse.Namespace) -> int:
     )
     host, port = sock.getsockname()
     print(f"dualrate remote: listening on {host}:{port}", flush=True)
+    if key is None:
+        print("dualrate remote: --insecure: packets are NOT authenticated", file=sys.stderr)
     try:
         server.run(stop, max_wall=args.max_wall)
     finally:

@@ -11,8 +11,9 @@ masquerade, insertion               the tag: a valid tag cannot be made without 
 addressing                          ``kind`` (direction) and ``plant_id`` inside the tagged header
 repetition, incorrect sequence      sequence number and an anti-replay window of 64 (RFC 4303)
 loss                                sequence gaps (``gaps``: numbers still missing)
-unacceptable delay                  the actuator applies a control packet as actual only in its
-                                    own period; an older one is ``late`` (its estimates may serve)
+unacceptable delay                  a control packet for a period older than the actuator's
+                                    current one is ``late`` and dropped (the predictions go on);
+                                    at the remote, a measurement after its waiting time is ``late``
 ==================================  ===========================================================
 
 Sessions: each process start draws a session id whose top 48 bits are the wall-clock start
@@ -188,6 +189,13 @@ class BlackChannel:
         self.stats.gaps += peer.window.update(d.seq)
         self.stats.accepted += 1
         return d
+
+    def revoke(self, reason: str) -> None:
+        """Refuse, under ``reason``, the packet just accepted: a check only the node can make
+        (``late``: a control packet older than its use; ``early``). Its sequence number stays
+        recorded, so a copy of it is still a ``replay``."""
+        self.stats.accepted -= 1
+        self.stats.reject(reason)
 
     def session_of(self, plant_id: int) -> int | None:
         """The sender session currently followed for ``plant_id``."""

@@ -132,14 +132,18 @@ def run_one(
     duration: float,
     time_scale: float,
     out: Path,
-    key_file: Path,
     seed: int | None,
     rt_priority: int,
 ) -> Run:
-    """Remote + relay + local for one strategy; ``nominal`` runs without impairment."""
+    """Remote + relay + local for one strategy; ``nominal`` runs without impairment.
+
+    Each run has a fresh link key, ``out/<strategy>/link.key``.
+    """
     folder = out / strategy
     folder.mkdir(parents=True, exist_ok=True)
     run = Run(strategy, folder)
+    key_file = run.path("link.key")
+    write_key(key_file)
     common = ["--scenario", scenario, "--time-scale", f"{time_scale:g}"]
     rt = ["--rt-priority", str(rt_priority)]
     remote = children.start(
@@ -325,8 +329,6 @@ def run_experiment(
 ) -> tuple[dict[str, Any], dict[str, SimulationResult]]:
     """Run nominal and ``strategies``; returns the summary and the responses."""
     out.mkdir(parents=True, exist_ok=True)
-    key_file = out / "link.key"
-    write_key(key_file)
     names = ["nominal", *[s for s in strategies if s != "nominal"]]
     runs: dict[str, Run] = {}
     children = Children()
@@ -340,7 +342,6 @@ def run_experiment(
                     duration=duration,
                     time_scale=time_scale,
                     out=out,
-                    key_file=key_file,
                     seed=seed,
                     rt_priority=rt_priority,
                 )

@@ -6,6 +6,13 @@ deadlines it waits on the socket (``select`` with a microsecond timeout) so that
 packet is applied the moment it arrives, which gives the non-uniform pattern. It measures
 the round trip ``tau`` itself, and how late each scheduled actuation was applied.
 
+Every datagram passes the black channel (:class:`~dualrate.runtime.blackchannel.BlackChannel`:
+tag, direction, plant id, session, anti-replay window) and then one check of its own: a
+control packet for a period other than the actuator's current one is refused (``late`` when
+older: unacceptable delay, the predictions go on; ``early`` when newer). When the actuator
+has neither a packet nor an estimate (more than H control packets missing in a row) it goes
+to the configured fallback; entering and leaving it is logged with k and the mode.
+
 It drives the same sans-I/O :class:`~dualrate.nodes.Actuator` as the simulator. Controller
 and plant math run in scenario time; :class:`~dualrate.runtime.clock.ScaledClock` maps it
 to wall time (``--time-scale``).
@@ -16,9 +23,9 @@ from __future__ import annotations
 import csv
 import math
 import os
-import secrets
 import select
 import socket
+import sys
 import time
 from collections import Counter
 from collections.abc import Callable
@@ -31,12 +38,12 @@ import numpy as np
 from dualrate.config import ControllerConfig
 from dualrate.messages import ControlPacket, Measurement
 from dualrate.network.realisation import Realisation
-from dualrate.nodes import Actuator, RemoteController
+from dualrate.nodes import Action, Actuator, RemoteController
 from dualrate.plant import Plant
+from dualrate.runtime.blackchannel import BlackChannel, Rejected, new_session
 from dualrate.runtime.clock import ScaledClock
 from dualrate.runtime.plant_io import PlantIO
 from dualrate.runtime.protocol import CONTROL, MAX_SIZE, Datagram, encode
-from dualrate.runtime.receiver import Receiver
 from dualrate.runtime.stats import percentiles_ms
 from dualrate.strategies import Strategy
 
@@ -72,6 +79,7 @@ class LocalReport:
     lateness: list[float]
     stats: dict[str, Any]
     events: list[tuple[float, float]] = field(default_factory=list)
+    fallbacks: list[tuple[int, str]] = field(default_factory=list)
 
     def realisation(self) -> Realisation:
         """The network trace of the run (an unknown ``lr_lost`` is written as delivered)."""
@@ -128,12 +136,14 @@ class LocalNode:
     plant_id : int
         This loop's plant id.
     session : int or None
-        Session id (random by default).
+        Session id (:func:`~dualrate.runtime.blackchannel.new_session` by default).
     lead : float
         Wall seconds between :meth:`run` being called and scenario time 0; :meth:`run`
         re-anchors ``clock.start`` there.
     spin : float
         Wall seconds before each deadline from which the loop polls instead of sleeping.
+    log : callable or None
+        Receives one line when the actuator enters or leaves its fallback (default: stderr).
     """
 
     def __init__(
@@ -151,6 +161,7 @@ class LocalNode:
         session: int | None = None,
         lead: float = 0.01,
         spin: float = 0.0003,
+        log: Callable[[str], None] | None = None,
     ) -> None:
         self.config = config
         self.strategy = strategy
@@ -162,8 +173,9 @@ class LocalNode:
         self.plant_id = plant_id
         self.lead = lead
         self.spin = spin
-        self.session = secrets.randbits(64) if session is None else session
-        self.receiver = Receiver(key, CONTROL, plant_id=plant_id)
+        self.session = new_session() if session is None else session
+        self.channel = BlackChannel(key, CONTROL, plant_id=plant_id)
+        self.log = log if log is not None else _stderr
         self.act = Actuator(config, strategy.kind)
         y0, x0 = plant.read(0.0)
         primer = RemoteController(
@@ -175,6 +187,11 @@ class LocalNode:
         self._records: list[PeriodRecord] = []
         self._lateness: list[float] = []
         self._cur: PeriodRecord | None = None
+        self._applied: Counter[str] = Counter()
+        self._in_fallback = False
+        self._fallbacks: list[tuple[int, str]] = []
+        self._mono: tuple[float, float] = (math.nan, math.nan)
+        self._wall = 0.0
 
     # -- I/O ---------------------------------------------------------------------------
     def _send_measurement(self, k: int, y: float, x: tuple[float, ...], u_last: float) -> None:
@@ -209,9 +226,37 @@ class LocalNode:
                 return
             self._on_datagram(data)
 
+    def _apply(self, a: Action, now: float) -> None:
+        """Write an action to the plant; count it by source and log fallback changes."""
+        self.plant.write(a.value, now)
+        self._applied[a.source] += 1
+        fb = a.source == "fallback"
+        if fb != self._in_fallback:
+            self._in_fallback = fb
+            k, mode = self.act.k, self.config.fallback
+            if fb:
+                self._fallbacks.append((k, "enter"))
+                self.log(
+                    f"dualrate local: k={k} t={now:.3f}: fallback '{mode}' "
+                    f"(no control packet or estimate: more than H={self.config.horizon} "
+                    "control packets missing)"
+                )
+            else:
+                self._fallbacks.append((k, "leave"))
+                self.log(
+                    f"dualrate local: k={k} t={now:.3f}: leaves fallback '{mode}' "
+                    f"(source {a.source})"
+                )
+
     def _on_datagram(self, data: bytes) -> None:
-        d = self.receiver.accept(data)
-        if d is None:
+        try:
+            d = self.channel.accept(data)
+        except Rejected:
+            return
+        if d.k != self.act.k:
+            # Not this period's packet: an older one is unacceptable delay (the actuator's
+            # predictions go on), a newer one cannot come from a remote in step with us.
+            self.channel.revoke("late" if d.k < self.act.k else "early")
             return
         self._counts["recv_rl"] += 1
         now = self.clock.now()
@@ -221,11 +266,9 @@ class LocalNode:
             cur.rl_lost = False
             cur.tau = now - cur.t
             cur.lr_lost = not d.measured
-        elif cur is None or d.k < cur.k:
-            self._counts["recv_rl_late"] += 1
         a = self.act.on_packet(pkt, now)
         if a is not None:
-            self.plant.write(a.value, now)
+            self._apply(a, now)
 
     def _wait_until(self, ts: float) -> float:
         """Serve arriving packets until scenario time ``ts``; returns its wall deadline."""
@@ -254,41 +297,50 @@ class LocalNode:
         self.sock.setblocking(False)
         self.clock.start = self.clock.mono() + self.lead  # scenario t = 0, after all set-up
         t_wall0 = time.monotonic()
-        for k in range(n_periods):
-            if stop():
-                break
-            t0 = k * tm.NT
-            for offset, ev, j in events:
-                deadline = self._wait_until(t0 + offset)
-                now = self.clock.now()
-                if ev == _BEGIN:
-                    # Actuate first, then sample: the output at `now` does not depend on
-                    # the action applied from `now`, and the actuation is not delayed.
-                    u_last = self.act.value
-                    self._close_period()
-                    a = self.act.begin_period(k, t0)
-                    self.plant.write(a.value, now)
-                    self._lateness.append(time.monotonic() - deadline)
-                    y, x = self.plant.read(now)
-                    self._cur = PeriodRecord(k=k, t=t0, r=float(self.reference(t0)), y=y)
-                    self._send_measurement(k, y, x, u_last)
-                elif ev == _TICK:
-                    a = self.act.on_tick(j, t0 + offset)
-                    self.plant.write(a.value, now)
-                    self._lateness.append(time.monotonic() - deadline)
-                else:
-                    b = self.act.on_timeout(t0 + offset)
-                    if b is not None:
-                        self.plant.write(b.value, now)
-        else:
-            self._wait_until(n_periods * tm.NT)
-        self._close_period()
-        wall = time.monotonic() - t_wall0
+        self._mono = (self.clock.start, math.nan)
+        try:
+            for k in range(n_periods):
+                if stop():
+                    break
+                t0 = k * tm.NT
+                for offset, ev, j in events:
+                    deadline = self._wait_until(t0 + offset)
+                    now = self.clock.now()
+                    if ev == _BEGIN:
+                        # Actuate first, then sample: the output at `now` does not depend on
+                        # the action applied from `now`, and the actuation is not delayed.
+                        u_last = self.act.value
+                        self._close_period()
+                        a = self.act.begin_period(k, t0)
+                        self._apply(a, now)
+                        self._lateness.append(time.monotonic() - deadline)
+                        y, x = self.plant.read(now)
+                        self._cur = PeriodRecord(k=k, t=t0, r=float(self.reference(t0)), y=y)
+                        self._send_measurement(k, y, x, u_last)
+                    elif ev == _TICK:
+                        a = self.act.on_tick(j, t0 + offset)
+                        self._apply(a, now)
+                        self._lateness.append(time.monotonic() - deadline)
+                    else:
+                        b = self.act.on_timeout(t0 + offset)
+                        if b is not None:
+                            self._apply(b, now)
+            else:
+                self._wait_until(n_periods * tm.NT)
+        finally:
+            self._close_period()
+            self._wall = time.monotonic() - t_wall0
+            self._mono = (self._mono[0], time.monotonic())
+        return self.report()
+
+    def report(self) -> LocalReport:
+        """What the run produced so far (also after an exception or a stop)."""
         return LocalReport(
             self._records,
             self._lateness,
-            self._stats(wall),
+            self._stats(self._wall),
             list(getattr(self.plant, "events", [])),
+            list(self._fallbacks),
         )
 
     def _close_period(self) -> None:
@@ -300,7 +352,27 @@ class LocalNode:
     def _stats(self, wall: float) -> dict[str, Any]:
         recs = self._records
         taus = [r.tau for r in recs if not r.rl_lost]
+        cs = self.channel.stats
+        applied = {s: self._applied[s] for s in ("actual", "predicted", "fallback")}
+        if self.act.kind == "dd":
+            applied["held"] = self._applied["held"]
+        run = longest = 0
+        for r in recs:
+            run = run + 1 if r.rl_lost else 0
+            longest = max(longest, run)
         return {
+            "received": cs.received,
+            "accepted": cs.accepted,
+            "rejected": dict(sorted(cs.rejected.items())),
+            "applied": applied,
+            "gaps": cs.gaps,
+            "sessions": cs.sessions,
+            "insecure": self.key is None,
+            "fallback": self.config.fallback,
+            "fallback_changes": [{"k": k, "change": c} for k, c in self._fallbacks],
+            "longest_missing_run": longest,
+            "mono_start": self._mono[0],
+            "mono_end": self._mono[1],
             "strategy": self.strategy.name,
             "plant_id": self.plant_id,
             "session": self.session,
@@ -311,12 +383,11 @@ class LocalNode:
             "packets": {
                 "sent_lr": self._counts["sent_lr"],
                 "recv_rl": self._counts["recv_rl"],
-                "recv_rl_late": self._counts["recv_rl_late"],
+                "recv_rl_late": cs.rejected.get("late", 0),
                 "applied_rl": len(taus),
                 "refused_icmp": self._counts["refused"],
                 "send_errors": self._counts["send_errors"],
             },
-            "receiver": self.receiver.stats(),
             "lateness_ms": percentiles_ms(self._lateness),
             "tau_ms": percentiles_ms(taus),
             "sources": dict(Counter(r.source for r in recs)),
@@ -324,3 +395,7 @@ class LocalNode:
             "rl_lost": sum(1 for r in recs if r.rl_lost),
             "remote_answered": self._counts["recv_rl"] > 0,
         }
+
+
+def _stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)

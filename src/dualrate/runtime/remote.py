@@ -18,7 +18,6 @@ from __future__ import annotations
 import heapq
 import math
 import os
-import secrets
 import select
 import socket
 import time
@@ -33,8 +32,8 @@ from dualrate.messages import ControlPacket, Measurement
 from dualrate.nodes import RemoteController
 from dualrate.plant import Plant
 from dualrate.prediction import Predictor
+from dualrate.runtime.blackchannel import BlackChannel, Rejected, new_session
 from dualrate.runtime.protocol import MAX_SIZE, MEASUREMENT, Datagram, encode
-from dualrate.runtime.receiver import Receiver
 from dualrate.runtime.stats import percentiles_ms
 from dualrate.strategies import Strategy
 
@@ -128,8 +127,8 @@ class RemoteServer:
         self.reference = reference
         self.sock = sock
         self.key = key
-        self.session = secrets.randbits(64)
-        self.receiver = Receiver(key, MEASUREMENT)
+        self.session = new_session()
+        self.channel = BlackChannel(key, MEASUREMENT)
         self.period = config.timing.NT * time_scale
         self.wait = wait_lr * time_scale
         self.plants: dict[tuple[int, int], _Plant] = {}
@@ -180,21 +179,30 @@ class RemoteServer:
 
     def on_datagram(self, data: bytes, addr: Any, arrival: float) -> None:
         """Handle one datagram that arrived at wall time ``arrival``."""
-        d = self.receiver.accept(data)
-        if d is None:
+        try:
+            d = self.channel.accept(data)
+        except Rejected:
             return
-        self._counts["recv_lr"] += 1
         key = (d.plant_id, d.session)
         st = self.plants.get(key)
+        if st is None:
+            # A new session of this plant (the local restarted): the black channel now
+            # refuses the old one, so its controller is dropped too.
+            for old in [x for x in self.plants if x[0] == d.plant_id]:
+                del self.plants[old]
+                self._counts["replaced"] += 1
         if st is None or d.k - st.next_k > CATCH_UP_MAX:
             st = _Plant(self._controller(d.plant_id, d.k), addr, d.k)
             self.plants[key] = st
             self._counts["sessions"] += 1
         st.addr, st.last_seen = addr, arrival
         st.recv_lr += 1
+        self._counts["recv_lr"] += 1
         if d.k < st.next_k:
-            st.stale += 1  # after its waiting time: the estimated packet went instead
+            # After its waiting time (unacceptable delay): the estimated packet went instead.
+            st.stale += 1
             self._counts["stale_lr"] += 1
+            self.channel.revoke("late")
             return
         for kk in range(st.next_k, d.k):  # periods whose timeout has not fired yet
             st.ctrl.on_timeout(kk)
@@ -202,6 +210,7 @@ class RemoteServer:
             Measurement(k=d.k, y=d.y, x=d.x, u_last=d.u_last, plant_id=d.plant_id)
         )
         self._send(st, pkt, key)
+        self._counts["applied_actual"] += 1
         st.next_k, st.silent = d.k + 1, 0
         st.offsets.append(arrival - d.k * self.period)
         self._schedule(st, key, d.k + 1)
@@ -216,6 +225,9 @@ class RemoteServer:
         pkt = st.ctrl.on_timeout(k)
         if pkt is not None:
             self._send(st, pkt, key)
+            self._counts["applied_predicted"] += 1
+        else:
+            self._counts["applied_fallback"] += 1
         st.next_k = k + 1
         st.silent += 1
         if st.silent < SILENT_PERIODS:
@@ -269,8 +281,22 @@ class RemoteServer:
                 next_sweep = now + 1.0
 
     def stats(self) -> dict[str, Any]:
-        """Totals, compute time per packet, and per-plant counts."""
+        """Totals, compute time per packet, and per-plant counts.
+
+        ``applied`` counts the periods the PI ran: on a measurement (``actual``), on its
+        estimates after the waiting time (``predicted``), or with nothing to send (``fallback``,
+        DD-NP with ``skip``).
+        """
+        cs = self.channel.stats
         return {
+            "received": cs.received,
+            "accepted": cs.accepted,
+            "rejected": dict(sorted(cs.rejected.items())),
+            "applied": {
+                s: self._counts[f"applied_{s}"] for s in ("actual", "predicted", "fallback")
+            },
+            "gaps": cs.gaps,
+            "insecure": self.key is None,
             "strategy": self.strategy.name,
             "pid": os.getpid(),
             "session": self.session,
@@ -285,7 +311,6 @@ class RemoteServer:
                 "recv_errors": self._counts["recv_errors"],
             },
             "sessions": self._counts["sessions"],
-            "receiver": self.receiver.stats(),
             "compute_ms": percentiles_ms(self.compute),
             "compute_timeout_ms": percentiles_ms(self.compute_timeout),
             "plants": {
