@@ -11,6 +11,8 @@ import dataclasses
 import os
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from dualrate.runtime import protocol as P
 from dualrate.runtime.blackchannel import BlackChannel, Rejected
@@ -207,3 +209,16 @@ def test_fail_safe_after_more_than_h_missing_packets_and_back_on_the_next_valid_
     ]
     # period 0 starts on the primer's estimate; two packets applied as actual
     assert st["applied"] == {"actual": 2, "predicted": H + 1, "fallback": 2}
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.binary(max_size=700), max_size=20))
+def test_any_bytes_give_a_packet_or_rejected_and_nothing_else(datagrams: list[bytes]) -> None:
+    g = channel()
+    for data in datagrams:
+        try:
+            g.accept(data)
+        except Rejected:
+            pass
+    assert g.stats.received == len(datagrams)
+    assert g.stats.accepted + sum(g.stats.rejected.values()) == len(datagrams)
