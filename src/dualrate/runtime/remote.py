@@ -311,6 +311,7 @@ class RemoteServer:
                 "recv_errors": self._counts["recv_errors"],
             },
             "sessions": self._counts["sessions"],
+            "replaced": self._counts["replaced"],
             "compute_ms": percentiles_ms(self.compute),
             "compute_timeout_ms": percentiles_ms(self.compute_timeout),
             "plants": {
