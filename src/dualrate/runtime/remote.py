@@ -11,6 +11,11 @@ period grid from the arrivals themselves, ``base = min_m (a_m - m NT)`` over the
 measurements (the earliest arrival is the one with the least lr delay), so that the
 measurement of period k is expected at ``base + k NT`` and declared lost at
 ``base + k NT + tau^lr_max`` (wall time, scaled by ``--time-scale``).
+
+Every datagram passes the black channel first
+(:class:`~dualrate.runtime.blackchannel.BlackChannel`: tag, direction, session, anti-replay
+window); a measurement after its waiting time is refused as ``late``. A plant's new session
+(its local restarted) replaces the old session's controller.
 """
 
 from __future__ import annotations
