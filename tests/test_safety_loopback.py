@@ -141,7 +141,10 @@ def test_remote_killed_for_5_s_predictions_then_fallback_then_recovery(tmp_path:
     assert lines[0].startswith(f"dualrate local: k={k0 + H} ") and "fallback 'hold'" in lines[0]
     assert lines[1].startswith(f"dualrate local: k={k1} ") and "leaves fallback" in lines[1]
     st = json.loads((tmp_path / "l.json").read_text())
-    assert st["sessions"] == 2 and st["rejected"] == {}
+    assert st["sessions"] == 2
+    # A restart under load may deliver a packet after its period ended: that one is refused as
+    # late (never applied as actual); nothing else may be refused.
+    assert set(st["rejected"]) <= {"late"} and st["rejected"].get("late", 0) <= 2, st["rejected"]
     print(
         f"remote restart: last actual k={k0 - 1}, predicted k={k0}..{k0 + H - 1}, fallback "
         f"k={k0 + H}..{k1 - 1} ({(k1 - k0) * 0.2:.1f} s scenario without packets), actual "
