@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from typing import Any
 
 import numpy as np
@@ -52,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         print(format_fit(fit, args.trace))
     if args.plot:
-        print(f"wrote {args.plot}")
+        # stdout stays pure JSON with --json
+        print(f"wrote {args.plot}", file=sys.stderr if args.json else sys.stdout)
     return 0
 
 
