@@ -25,8 +25,12 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The top-level parser with every sub-command of :mod:`dualrate.commands`."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """The top-level parser with every sub-command of :mod:`dualrate.commands`.
+
+    With ``only`` (a sub-command's name) just that command's module is imported, so a
+    command does not pay for the imports of all the others.
+    """
     import dualrate.commands as commands
 
     parser = _Parser(
@@ -36,8 +40,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
-    for info in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
-        mod = importlib.import_module(f"dualrate.commands.{info.name}")
+    names = sorted(m.name for m in pkgutil.iter_modules(commands.__path__))
+    if only is not None and only.replace("-", "_") in names:
+        names = [only.replace("-", "_")]
+    for name in names:
+        mod = importlib.import_module(f"dualrate.commands.{name}")
         if hasattr(mod, "register"):
             mod.register(sub)
     return parser
@@ -45,8 +52,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script; returns the exit code."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    first = words[0] if words and not words[0].startswith("-") else None
+    parser = build_parser(first)
+    args = parser.parse_args(words)
     try:
         code = args.func(args)
     except InputError as exc:
