@@ -19,8 +19,6 @@ non-negative number of seconds.
 
 from __future__ import annotations
 
-import csv
-import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,8 +27,7 @@ from typing import IO
 import numpy as np
 import numpy.typing as npt
 
-from dualrate.errors import InputError
-from dualrate.network.realisation import TRACE_COLUMNS, Realisation
+from dualrate.network.realisation import Realisation, read_trace
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -96,49 +93,9 @@ class Trace:
     @classmethod
     def read_csv(cls, path: str | Path) -> Trace:
         """Read a trace file; raises :class:`InputError` naming the field on bad content."""
-        name = str(path)
-        try:
-            with open(path, newline="") as f:
-                return cls.parse(f, name)
-        except OSError as exc:
-            raise InputError(name, "file", exc.strerror or "cannot be read") from None
+        return cls(*read_trace(path, unknown_ok=True), str(path))
 
     @classmethod
     def parse(cls, lines: IO[str] | Iterable[str], name: str) -> Trace:
         """Parse trace text (an open file or lines); ``name`` is used in messages."""
-        reader = csv.DictReader(lines)
-        header = reader.fieldnames or []
-        for col in TRACE_COLUMNS:
-            if col not in header:
-                raise InputError(name, col, "missing column")
-        lr: list[float] = []
-        rl: list[float] = []
-        tau: list[float] = []
-        for i, row in enumerate(reader, start=2):
-            try:
-                k = int(row["k"])
-            except (TypeError, ValueError):
-                raise InputError(name, "k", f"line {i}: not an integer") from None
-            if k != i - 2:
-                raise InputError(name, "k", f"line {i}: expected k = {i - 2}, got {k}")
-            for col, dest in (("lr_lost", lr), ("rl_lost", rl)):
-                v = (row[col] or "").strip()
-                if v not in ("", "0", "1"):
-                    raise InputError(name, col, f"line {i}: must be 0, 1 or empty (unknown)")
-                dest.append(math.nan if v == "" else float(v))
-            v = (row["tau"] or "").strip()
-            if v == "":
-                tau.append(math.nan)
-                continue
-            try:
-                x = float(v)
-            except ValueError:
-                raise InputError(name, "tau", f"line {i}: not a number") from None
-            if not math.isfinite(x):
-                raise InputError(name, "tau", f"line {i}: not a finite number")
-            if x < 0:
-                raise InputError(name, "tau", f"line {i}: negative delay")
-            tau.append(x)
-        if not tau:
-            raise InputError(name, "k", "no rows")
-        return cls(np.array(lr), np.array(rl), np.array(tau), name)
+        return cls(*read_trace(lines=lines, name=name, unknown_ok=True), name)

@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO
 
 import numpy as np
 import numpy.typing as npt
@@ -84,47 +86,76 @@ class Realisation:
 
     @classmethod
     def read_csv(cls, path: str | Path) -> Realisation:
-        """Read a trace; raises :class:`InputError` naming the field on bad content."""
+        """Read a trace; raises :class:`InputError` naming the field on bad content.
+
+        Every loss flag must be 0 or 1, and ``tau`` must be given where the control packet
+        arrived (the tolerant reading, with unknown cells, is :func:`read_trace`).
+        """
         name = str(path)
+        lr, rl, tau = read_trace(path)
+        for i in range(len(tau)):
+            if rl[i] == 0.0 and math.isnan(tau[i]):
+                raise InputError(name, "tau", f"line {i + 2}: empty, but the packet arrived")
+        return cls(lr == 1.0, rl == 1.0, tau)
+
+
+def read_trace(
+    path: str | Path | None = None,
+    *,
+    lines: IO[str] | Iterable[str] | None = None,
+    name: str | None = None,
+    unknown_ok: bool = False,
+) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+    """Parse a trace ``k,lr_lost,rl_lost,tau`` from ``path`` (or ``lines``).
+
+    Returns ``(lr_lost, rl_lost, tau)`` as floats: flags 0.0 or 1.0, NaN where unknown
+    (only with ``unknown_ok``), and ``tau`` NaN where empty. Bad content raises
+    :class:`InputError` with the file, the field and the line.
+    """
+    name = name if name is not None else str(path)
+    if lines is None:
+        if path is None:
+            raise ValueError("path: give a path or lines")
         try:
             with open(path, newline="") as f:
-                rows = list(csv.DictReader(f))
-                header = rows[0].keys() if rows else []
+                return read_trace(lines=f, name=name, unknown_ok=unknown_ok)
         except OSError as exc:
             raise InputError(name, "file", exc.strerror or "cannot be read") from None
-        for col in TRACE_COLUMNS:
-            if col not in header:
-                raise InputError(name, col, "missing column")
-        if not rows:
-            raise InputError(name, "k", "no rows")
-        lr: list[bool] = []
-        rl: list[bool] = []
-        tau: list[float] = []
-        for i, row in enumerate(rows, start=2):
-            try:
-                k = int(row["k"])
-            except (TypeError, ValueError):
-                raise InputError(name, "k", f"line {i}: not an integer") from None
-            if k != i - 2:
-                raise InputError(name, "k", f"line {i}: expected k = {i - 2}, got {k}")
-            for col, dest in (("lr_lost", lr), ("rl_lost", rl)):
-                v = (row[col] or "").strip()
-                if v not in ("0", "1"):
-                    raise InputError(name, col, f"line {i}: must be 0 or 1")
-                dest.append(v == "1")
-            v = (row["tau"] or "").strip()
-            if v == "":
-                if not rl[-1]:
-                    raise InputError(name, "tau", f"line {i}: empty, but the packet arrived")
-                tau.append(math.nan)
-                continue
-            try:
-                x = float(v)
-            except ValueError:
-                raise InputError(name, "tau", f"line {i}: not a number") from None
-            if not math.isfinite(x):
-                raise InputError(name, "tau", f"line {i}: not a finite number")
-            if x < 0:
-                raise InputError(name, "tau", f"line {i}: negative delay")
-            tau.append(x)
-        return cls(np.array(lr, dtype=np.bool_), np.array(rl, dtype=np.bool_), np.array(tau))
+    reader = csv.DictReader(lines)
+    header = reader.fieldnames or []
+    for col in TRACE_COLUMNS:
+        if col not in header:
+            raise InputError(name, col, "missing column")
+    flags = ("", "0", "1") if unknown_ok else ("0", "1")
+    lr: list[float] = []
+    rl: list[float] = []
+    tau: list[float] = []
+    for i, row in enumerate(reader, start=2):
+        try:
+            k = int(row["k"])
+        except (TypeError, ValueError):
+            raise InputError(name, "k", f"line {i}: not an integer") from None
+        if k != i - 2:
+            raise InputError(name, "k", f"line {i}: expected k = {i - 2}, got {k}")
+        for col, dest in (("lr_lost", lr), ("rl_lost", rl)):
+            v = (row[col] or "").strip()
+            if v not in flags:
+                allowed = "0, 1 or empty (unknown)" if unknown_ok else "0 or 1"
+                raise InputError(name, col, f"line {i}: must be {allowed}")
+            dest.append(math.nan if v == "" else float(v))
+        v = (row["tau"] or "").strip()
+        if v == "":
+            tau.append(math.nan)
+            continue
+        try:
+            x = float(v)
+        except ValueError:
+            raise InputError(name, "tau", f"line {i}: not a number") from None
+        if not math.isfinite(x):
+            raise InputError(name, "tau", f"line {i}: not a finite number")
+        if x < 0:
+            raise InputError(name, "tau", f"line {i}: negative delay")
+        tau.append(x)
+    if not tau:
+        raise InputError(name, "k", "no rows")
+    return np.array(lr), np.array(rl), np.array(tau)
