@@ -83,10 +83,23 @@ def test_trace_without_completed_round_trip_exit_2(
     assert "tau: no completed round trip" in capsys.readouterr().err
 
 
-def test_core_reader_stays_strict(tmp_path: Path) -> None:
-    """``simulate --trace`` still refuses unknown loss flags."""
-    with pytest.raises(InputError, match="must be 0 or 1"):
-        Realisation.read_csv(write(tmp_path, "0,,0,0.05\n"))
+def test_core_reader_stays_strict_on_the_control_link(tmp_path: Path) -> None:
+    """``simulate --trace`` refuses an unknown rl flag; an unknown lr flag (what a recorder
+    writes when the control packet was lost too) is replayed as delivered."""
+    with pytest.raises(InputError, match="rl_lost: line 2: must be 0 or 1"):
+        Realisation.read_csv(write(tmp_path, "0,0,,0.05\n"))
+    real = Realisation.read_csv(write(tmp_path, "0,,1,\n"))
+    assert real.lr_lost.tolist() == [False] and real.rl_lost.tolist() == [True]
+
+
+def test_unknown_lr_is_written_empty_and_read_back_as_unknown(tmp_path: Path) -> None:
+    real = Realisation(np.array([False, True, False]), np.array([True, False, True]),
+                       np.array([np.nan, 0.05, np.nan]))
+    path = tmp_path / "u.csv"
+    real.write_csv(path, unknown_lr=np.array([True, False, False]))
+    assert path.read_text().splitlines()[1] == "0,,1,"
+    tr = Trace.read_csv(path)
+    assert np.isnan(tr.lr_lost[0]) and tr.lr_lost[1] == 1.0 and tr.lr_lost[2] == 0.0
 
 
 def test_written_trace_round_trips_exactly(tmp_path: Path) -> None:

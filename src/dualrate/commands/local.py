@@ -126,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
         stats = dict(report.stats, remote=f"{addr[0]}:{addr[1]}", scenario=sc.name, scheduler=sched)
         Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n")
     report.write_log(args.log)
-    report.realisation().write_csv(args.trace or trace_path(args.log))
+    unknown = np.array([r.lr_lost is None for r in report.records], dtype=bool)
+    report.realisation().write_csv(args.trace or trace_path(args.log), unknown_lr=unknown)
     if args.fine_log:
         write_fine_log(args.fine_log, sc, report, args.duration)
     if not report.stats["remote_answered"] and report.records:

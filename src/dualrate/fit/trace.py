@@ -29,6 +29,8 @@ import numpy.typing as npt
 
 from dualrate.network.realisation import Realisation, read_trace
 
+TOLERANT = ("lr_lost", "rl_lost")
+
 FloatArray = npt.NDArray[np.float64]
 
 
@@ -93,9 +95,9 @@ class Trace:
     @classmethod
     def read_csv(cls, path: str | Path) -> Trace:
         """Read a trace file; raises :class:`InputError` naming the field on bad content."""
-        return cls(*read_trace(path, unknown_ok=True), str(path))
+        return cls(*read_trace(path, unknown=TOLERANT), str(path))
 
     @classmethod
     def parse(cls, lines: IO[str] | Iterable[str], name: str) -> Trace:
         """Parse trace text (an open file or lines); ``name`` is used in messages."""
-        return cls(*read_trace(lines=lines, name=name, unknown_ok=True), name)
+        return cls(*read_trace(lines=lines, name=name, unknown=TOLERANT), name)

@@ -75,24 +75,30 @@ class Realisation:
         """The first ``n`` periods."""
         return Realisation(self.lr_lost[:n], self.rl_lost[:n], self.tau[:n])
 
-    def write_csv(self, path: str | Path) -> None:
-        """Write the trace format ``k,lr_lost,rl_lost,tau``."""
+    def write_csv(self, path: str | Path, unknown_lr: npt.NDArray[np.bool_] | None = None) -> None:
+        """Write the trace format ``k,lr_lost,rl_lost,tau``.
+
+        ``unknown_lr`` marks periods whose measurement's fate is unknown (a recorder that lost
+        the control packet cannot tell); their ``lr_lost`` cell is left empty.
+        """
         with open(path, "w", newline="") as f:
             w = csv.writer(f)
             w.writerow(TRACE_COLUMNS)
             for k in range(len(self)):
                 tau = "" if self.rl_lost[k] or math.isnan(self.tau[k]) else f"{self.tau[k]:.6f}"
-                w.writerow([k, int(self.lr_lost[k]), int(self.rl_lost[k]), tau])
+                lr = "" if unknown_lr is not None and unknown_lr[k] else int(self.lr_lost[k])
+                w.writerow([k, lr, int(self.rl_lost[k]), tau])
 
     @classmethod
     def read_csv(cls, path: str | Path) -> Realisation:
         """Read a trace; raises :class:`InputError` naming the field on bad content.
 
-        Every loss flag must be 0 or 1, and ``tau`` must be given where the control packet
-        arrived (the tolerant reading, with unknown cells, is :func:`read_trace`).
+        ``rl_lost`` must be 0 or 1 and ``tau`` given where the control packet arrived. An
+        empty ``lr_lost`` (unknown, as a recorder writes it when the control packet was lost
+        too) is replayed as delivered.
         """
         name = str(path)
-        lr, rl, tau = read_trace(path)
+        lr, rl, tau = read_trace(path, unknown=("lr_lost",))
         for i in range(len(tau)):
             if rl[i] == 0.0 and math.isnan(tau[i]):
                 raise InputError(name, "tau", f"line {i + 2}: empty, but the packet arrived")
@@ -104,13 +110,13 @@ def read_trace(
     *,
     lines: IO[str] | Iterable[str] | None = None,
     name: str | None = None,
-    unknown_ok: bool = False,
+    unknown: tuple[str, ...] = (),
 ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], npt.NDArray[np.float64]]:
     """Parse a trace ``k,lr_lost,rl_lost,tau`` from ``path`` (or ``lines``).
 
-    Returns ``(lr_lost, rl_lost, tau)`` as floats: flags 0.0 or 1.0, NaN where unknown
-    (only with ``unknown_ok``), and ``tau`` NaN where empty. Bad content raises
-    :class:`InputError` with the file, the field and the line.
+    Returns ``(lr_lost, rl_lost, tau)`` as floats: flags 0.0 or 1.0, NaN where empty (allowed
+    only in the columns named in ``unknown``), and ``tau`` NaN where empty. Bad content
+    raises :class:`InputError` with the file, the field and the line.
     """
     name = name if name is not None else str(path)
     if lines is None:
@@ -118,7 +124,7 @@ def read_trace(
             raise ValueError("path: give a path or lines")
         try:
             with open(path, newline="") as f:
-                return read_trace(lines=f, name=name, unknown_ok=unknown_ok)
+                return read_trace(lines=f, name=name, unknown=unknown)
         except OSError as exc:
             raise InputError(name, "file", exc.strerror or "cannot be read") from None
     reader = csv.DictReader(lines)
@@ -126,7 +132,6 @@ def read_trace(
     for col in TRACE_COLUMNS:
         if col not in header:
             raise InputError(name, col, "missing column")
-    flags = ("", "0", "1") if unknown_ok else ("0", "1")
     lr: list[float] = []
     rl: list[float] = []
     tau: list[float] = []
@@ -139,8 +144,8 @@ def read_trace(
             raise InputError(name, "k", f"line {i}: expected k = {i - 2}, got {k}")
         for col, dest in (("lr_lost", lr), ("rl_lost", rl)):
             v = (row[col] or "").strip()
-            if v not in flags:
-                allowed = "0, 1 or empty (unknown)" if unknown_ok else "0 or 1"
+            if v not in (("", "0", "1") if col in unknown else ("0", "1")):
+                allowed = "0, 1 or empty (unknown)" if col in unknown else "0 or 1"
                 raise InputError(name, col, f"line {i}: must be {allowed}")
             dest.append(math.nan if v == "" else float(v))
         v = (row["tau"] or "").strip()

@@ -82,7 +82,7 @@ class LocalReport:
     fallbacks: list[tuple[int, str]] = field(default_factory=list)
 
     def realisation(self) -> Realisation:
-        """The network trace of the run (an unknown ``lr_lost`` is written as delivered)."""
+        """The network trace of the run (an unknown ``lr_lost`` is taken as delivered)."""
         return Realisation(
             np.array([bool(r.lr_lost) for r in self.records], dtype=bool),
             np.array([r.rl_lost for r in self.records], dtype=bool),
