@@ -52,8 +52,30 @@ def expm_small(M: FloatArray) -> FloatArray:
     return E
 
 
+class PlantIOError(Exception):
+    """A read or write at the plant side failed; ``kind`` says how.
+
+    ``kind`` is one of ``"timeout"`` (no answer within the deadline), ``"status"`` (the
+    device answered with a bad status), ``"disconnected"`` (the link to the device is gone)
+    or ``"error"`` (anything else). The local loop catches it, applies the fail-safe action
+    and counts the fault by kind; it never escapes the loop.
+
+    >>> str(PlantIOError("timeout", "read took 31 ms"))
+    'timeout: read took 31 ms'
+    """
+
+    def __init__(self, kind: str, message: str) -> None:
+        self.kind = kind
+        super().__init__(f"{kind}: {message}")
+
+
 class PlantIO(Protocol):
-    """What the local loop drives: a sensor and an actuator. Times are scenario seconds."""
+    """What the local loop drives: a sensor and an actuator. Times are scenario seconds.
+
+    A driver raises :class:`PlantIOError` when a read or write fails. Drivers that hold a
+    connection may also have ``open()`` (connect; raise :class:`PlantIOError` when the device
+    cannot be reached) and ``close()``; the local calls them when present.
+    """
 
     def read(self, now: float) -> tuple[float, tuple[float, ...]]:
         """Output ``y`` and sensed state ``x`` at ``now``."""

@@ -12,6 +12,7 @@ from dualrate.network.model import NetworkModel
 from dualrate.network.realisation import Realisation
 from dualrate.plant import Plant
 from dualrate.references import FilteredSteps, Sinusoid, Table
+from dualrate.scenarios.plant_io import PlantIOConfig
 from dualrate.sensing import Sensor, sensor_noise
 from dualrate.system import System
 
@@ -47,6 +48,8 @@ class Scenario:
         ``[sensor]``: what the local side measures and how well (default: the exact state).
     estimator : EstimatorConfig or None
         ``[estimator]``: the remote's state estimator for output-only sensing.
+    plant_io : PlantIOConfig
+        ``[plant_io]``: how the local side reaches the plant (default: simulated inside it).
     """
 
     name: str
@@ -63,6 +66,7 @@ class Scenario:
     reference_y: Reference | None = None
     sensor: Sensor = field(default_factory=Sensor)
     estimator: EstimatorConfig | None = None
+    plant_io: PlantIOConfig = field(default_factory=PlantIOConfig)
 
     def plant(self, q: float | None = None, r: float | None = None) -> Plant:
         """The real plant, with the scenario's mismatch unless ``q``/``r`` are given."""
