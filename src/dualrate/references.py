@@ -18,6 +18,11 @@ import numpy as np
 
 from dualrate.errors import InputError, read_text
 
+_SETTLED = 700.0
+"""Filter time constants past which a step has settled: ``1 - (1 + a) e^-a`` is exactly 1.0
+in double precision well before ``a = 700``, and clamping there keeps a tiny ``filter_tau``
+from making ``inf * 0``."""
+
 
 @dataclass(frozen=True)
 class FilteredSteps:
@@ -51,7 +56,7 @@ class FilteredSteps:
             if self.filter_tau == 0:
                 g = 1.0
             else:
-                a = s / self.filter_tau
+                a = min(s, _SETTLED * self.filter_tau) / self.filter_tau
                 g = 1 - math.exp(-a) if self.order == 1 else 1 - (1 + a) * math.exp(-a)
             out += (lv - prev) * g
             prev = lv
@@ -66,7 +71,7 @@ class FilteredSteps:
             if self.filter_tau == 0:
                 g = np.ones_like(s)
             else:
-                a = s / self.filter_tau
+                a = np.minimum(s, _SETTLED * self.filter_tau) / self.filter_tau
                 g = 1 - np.exp(-a) if self.order == 1 else 1 - (1 + a) * np.exp(-a)
             out += np.where(ts >= ti, (lv - prev) * g, 0.0)
             prev = lv
@@ -75,7 +80,11 @@ class FilteredSteps:
 
 @dataclass(frozen=True)
 class Sinusoid:
-    """``offset + amplitude sin(2 pi f t + phase)`` after a start ramp of ``ramp`` s."""
+    """``offset + amplitude sin(2 pi f t + phase)`` after a start ramp of ``ramp`` s.
+
+    The ramp weight ``t / ramp`` is held in ``[0, 1]``: before ``t = 0`` the reference is the
+    offset.
+    """
 
     amplitude: float
     frequency: float
@@ -84,14 +93,14 @@ class Sinusoid:
     ramp: float = 0.0
 
     def __call__(self, t: float) -> float:
-        w = min(1.0, t / self.ramp) if self.ramp > 0 else 1.0
+        w = min(1.0, max(0.0, t / self.ramp)) if self.ramp > 0 else 1.0
         return self.offset + w * self.amplitude * math.sin(
             2 * math.pi * self.frequency * t + self.phase
         )
 
     def sample(self, ts: np.ndarray) -> np.ndarray:
         """``r`` at every instant of ``ts``."""
-        w = np.minimum(1.0, ts / self.ramp) if self.ramp > 0 else 1.0
+        w = np.clip(ts / self.ramp, 0.0, 1.0) if self.ramp > 0 else 1.0
         phase = 2 * np.pi * self.frequency * ts + self.phase
         return self.offset + w * self.amplitude * np.sin(phase)
 
