@@ -1,4 +1,4 @@
-"""``dualrate local``: sensor, actuator and a real-time simulated plant over UDP."""
+"""``dualrate local``: sensor, actuator and the plant (simulated, OPC UA or a driver) over UDP."""
 
 from __future__ import annotations
 
@@ -61,6 +61,22 @@ def register(sub: Any) -> None:
         default=0,
         help="SCHED_FIFO priority 1-99 for the loop (default 0: normal scheduling)",
     )
+    g = p.add_argument_group("plant I/O (default: the scenario's [plant_io], whose default is sim)")
+    g.add_argument(
+        "--plant-io",
+        default=None,
+        metavar="sim|opcua|python:MODULE:CLASS",
+        help="the simulated plant, an OPC UA server, or a class of yours built as CLASS(scenario)",
+    )
+    g.add_argument("--opcua-url", default=None, help="opc.tcp://HOST:PORT of the OPC UA server")
+    g.add_argument("--opcua-cert", default=None, help="client certificate (with --opcua-key)")
+    g.add_argument("--opcua-key", default=None, help="client private key (with --opcua-cert)")
+    g.add_argument(
+        "--fail-safe",
+        default=None,
+        choices=("hold", "zero"),
+        help="while the plant side fails: keep the last action, or write 0 when it is back",
+    )
     add_dashboard_arguments(p)
     p.set_defaults(func=run)
 
@@ -97,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     from dualrate.runtime.local import LocalNode, stderr_line
     from dualrate.runtime.local_session import LocalSession
     from dualrate.runtime.netaddr import connect_udp, parse_addr
-    from dualrate.runtime.plant_io import SimulatedPlant
+    from dualrate.runtime.plant_select import guarded_plant, plant_config
     from dualrate.runtime.realtime import enter_realtime
     from dualrate.runtime.signals import StopFlag
     from dualrate.scenarios import load_scenario
@@ -120,11 +136,23 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(opt, "file", f"folder {str(parent)!r} does not exist")
     if not 0 <= args.rt_priority <= 99:
         raise InputError("--rt-priority", "priority", "must be in 0..99")
+    io = plant_config(
+        sc.plant_io,
+        plant_io=args.plant_io,
+        url=args.opcua_url,
+        certificate=args.opcua_cert,
+        private_key=args.opcua_key,
+        fail_safe=args.fail_safe,
+    )
     sock = connect_udp(addr, "--remote")
+    plant = guarded_plant(sc, io, time_scale=args.time_scale, mono=time.monotonic, log=stderr_line)
+    rest = plant.read(0.0)
+    if rest is None:
+        plant.close()
+        raise InputError("--plant-io", io.kind, "no reading from the plant at start-up")
     stop = StopFlag().install()
     if key is None:
         print("dualrate local: --insecure: packets are NOT authenticated", file=sys.stderr)
-    plant = SimulatedPlant(sc.plant())
     session = LocalSession(
         sc.system(),
         strategy,
@@ -132,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
         duration=args.duration,
         session_id=new_session(),
         plant_id=args.plant_id,
-        rest=plant.read(0.0),
+        rest=rest,
         seed=sc.seed if args.seed is None else args.seed,
         log=stderr_line,
     )
@@ -144,8 +172,15 @@ def run(args: argparse.Namespace) -> int:
         node.run(stop)
     finally:
         sock.close()
+        plant.close()
         report = node.report()
-        stats = dict(report.stats, remote=f"{addr[0]}:{addr[1]}", scenario=sc.name, scheduler=sched)
+        stats = dict(
+            report.stats,
+            remote=f"{addr[0]}:{addr[1]}",
+            scenario=sc.name,
+            scheduler=sched,
+            plant_io=io.kind,
+        )
         Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n")
         if dash is not None:
             dash.stop(args.dashboard_hold, stop)

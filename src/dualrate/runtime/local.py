@@ -24,6 +24,7 @@ from dualrate.nodes import Action
 from dualrate.period import Event
 from dualrate.runtime.clock import ScaledClock
 from dualrate.runtime.local_session import LocalSession
+from dualrate.runtime.plant_guard import GuardedPlant
 from dualrate.runtime.plant_io import PlantIO
 from dualrate.runtime.protocol import MAX_SIZE
 from dualrate.runtime.records import LocalReport, LoopFigures, local_report
@@ -37,7 +38,9 @@ class LocalNode:
     session : LocalSession
         The loop's logic; prime it with the plant's reading at rest (``plant.read(0.0)``).
     plant : PlantIO
-        The plant (simulated or a hardware driver).
+        The plant (simulated or a hardware driver); one that is not a
+        :class:`~dualrate.runtime.plant_guard.GuardedPlant` is guarded with a deadline of
+        half the fast period T (wall), on the loop's thread.
     sock : socket.socket
         A UDP socket connected to the remote (or to a relay in front of it).
     clock : ScaledClock
@@ -56,7 +59,7 @@ class LocalNode:
     def __init__(
         self,
         session: LocalSession,
-        plant: PlantIO,
+        plant: PlantIO | GuardedPlant,
         sock: socket.socket,
         clock: ScaledClock,
         *,
@@ -65,7 +68,13 @@ class LocalNode:
         observer: Callable[[LocalNode], None] | None = None,
     ) -> None:
         self.session = session
-        self.plant = plant
+        self.plant = (
+            plant
+            if isinstance(plant, GuardedPlant)
+            else GuardedPlant(
+                plant, deadline=session.config.timing.T / 2 * clock.scale, mono=clock.mono
+            )
+        )
         self.sock = sock
         self.clock = clock
         self.lead = lead
@@ -132,12 +141,15 @@ class LocalNode:
                 if step is None:
                     break
                 self._write(step.action, now)
-                if step.event != Event.TIMEOUT:
+                if step.event != Event.TIMEOUT:  # after the write returned: I/O included
                     fig.lateness.append(time.monotonic() - deadline)
                 if step.event == Event.BEGIN:
                     # Actuate first, then sample: the output at `now` does not depend on
                     # the action applied from `now`, and the actuation is not delayed.
-                    session.measure(*self.plant.read(now))
+                    # A reading missing (a plant fault) sends no measurement this period.
+                    reading = self.plant.read(now)
+                    if reading is not None:
+                        session.measure(*reading)
                     self._send()
                     if self.observer is not None:
                         self.observer(self)
@@ -151,7 +163,8 @@ class LocalNode:
 
     def report(self) -> LocalReport:
         """What the run produced so far (also after an exception or a stop)."""
-        return local_report(self.session, self.figures, list(getattr(self.plant, "events", [])))
+        self.figures.plant_io = self.plant.stats()
+        return local_report(self.session, self.figures, self.plant.events)
 
 
 def stderr_line(line: str) -> None:

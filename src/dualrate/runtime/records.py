@@ -76,6 +76,10 @@ class LoopFigures:
         Measurements the socket refused.
     refused_icmp : int
         ICMP port-unreachable errors read back (no remote at the address).
+    plant_io : dict
+        The plant guard's figures (:meth:`GuardedPlant.stats
+        <dualrate.runtime.plant_guard.GuardedPlant.stats>`: I/O times, faults), merged
+        into the stats.
     """
 
     lateness: list[float] = field(default_factory=list)
@@ -87,6 +91,7 @@ class LoopFigures:
     sent_lr: int = 0
     send_errors: int = 0
     refused_icmp: int = 0
+    plant_io: dict[str, Any] = field(default_factory=dict)
 
 
 @dataclass
@@ -185,6 +190,7 @@ def local_stats(session: LocalSession, loop: LoopFigures) -> dict[str, Any]:
         "lr_lost_known": sum(1 for r in recs if r.lr_lost),
         "rl_lost": sum(1 for r in recs if r.rl_lost),
         "remote_answered": session.recv_rl > 0,
+        **loop.plant_io,
     }
 
 

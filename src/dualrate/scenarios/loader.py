@@ -23,6 +23,7 @@ from dualrate.network.loss import Bernoulli
 from dualrate.network.model import NetworkModel
 from dualrate.plant import Plant
 from dualrate.references import FilteredSteps, Sinusoid
+from dualrate.scenarios.plant_io import PlantIOConfig
 from dualrate.scenarios.scenario import Reference, Scenario
 from dualrate.scenarios.section import Section
 from dualrate.scenarios.variant import horizon_reason, loss_cap
@@ -200,6 +201,7 @@ def parse(file: str, data: dict[str, Any]) -> Scenario:
         except ValueError as exc:
             raise InputError(file, "estimator", str(exc).partition(": ")[2] or str(exc)) from None
 
+    plant_io = _plant_io(top)
     choices: dict[str, str] = {}
     ch = top.optional_section("choices")
     if ch is not None:
@@ -221,6 +223,7 @@ def parse(file: str, data: dict[str, Any]) -> Scenario:
         reference_y,
         sensor,
         estimator,
+        plant_io,
     )
 
 
@@ -248,6 +251,50 @@ def _sensing(top: Section, file: str) -> tuple[Sensor, EstimatorConfig | None]:
     if sensor.measures == "output" and estimator is None:
         raise InputError(file, "estimator", 'required when sensor.measures = "output"')
     return sensor, estimator
+
+
+def _plant_io(top: Section) -> PlantIOConfig:
+    """The optional ``[plant_io]`` table (default: the simulated plant)."""
+    s = top.optional_section("plant_io")
+    if s is None:
+        return PlantIOConfig()
+
+    def text(key: str) -> str | None:
+        return s.string(key) if key in s.data else None
+
+    kind = s.string("kind", "sim", ("sim", "opcua", "python"))
+    url, target = text("url"), text("target")
+    if url is not None and not url.startswith("opc.tcp://"):
+        raise s.error("url", "must be opc.tcp://HOST:PORT")
+    if target is not None and not is_target(target):
+        raise s.error("target", "must be MODULE:CLASS")
+    if kind == "python" and target is None:
+        raise s.error("target", 'required when kind = "python"')
+    with s.fields():
+        config = PlantIOConfig(
+            kind,  # type: ignore[arg-type]
+            url=url,
+            y_node=s.string("y_node", PlantIOConfig.y_node),
+            u_node=s.string("u_node", PlantIOConfig.u_node),
+            x_node=s.string("x_node", PlantIOConfig.x_node),
+            target=target,
+            fail_safe=s.string("fail_safe", "hold", ("hold", "zero")),  # type: ignore[arg-type]
+            timeout=s.opt_num("timeout", positive=True),
+            certificate=text("certificate"),
+            private_key=text("private_key"),
+        )
+    s.done()
+    return config
+
+
+def is_target(target: str) -> bool:
+    """Whether ``target`` is ``MODULE:CLASS``: a dotted module name and a class name.
+
+    >>> is_target("rig.daq:Driver"), is_target("rig.daq"), is_target("a b:C")
+    (True, False, False)
+    """
+    module, sep, cls = target.partition(":")
+    return bool(sep) and cls.isidentifier() and all(p.isidentifier() for p in module.split("."))
 
 
 def read_document(name_or_path: str | Path) -> tuple[dict[str, Any], str]:

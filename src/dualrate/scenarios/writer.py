@@ -38,6 +38,7 @@ _COMPARED = (
     "reference",
     "reference_y",
     "choices",
+    "plant_io",
 )
 
 
