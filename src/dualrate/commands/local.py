@@ -160,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
         duration=args.duration,
         session_id=new_session(),
         plant_id=args.plant_id,
-        rest=rest,
+        rest=(rest[0], rest[1] or None),  # no state read: the loop at rest
         seed=sc.seed if args.seed is None else args.seed,
         log=stderr_line,
     )
