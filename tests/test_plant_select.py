@@ -28,7 +28,8 @@ SC = load_scenario("experiment")
 def test_the_command_line_overrides_the_table() -> None:
     table = PlantIOConfig("opcua", url="opc.tcp://a:1", fail_safe="zero", timeout=0.5)
     cfg = plant_config(table, url="opc.tcp://b:2", certificate="c.pem", private_key="k.pem")
-    assert (cfg.kind, cfg.url, cfg.fail_safe, cfg.timeout) == ("opcua", "opc.tcp://b:2", "zero", 0.5)
+    assert (cfg.kind, cfg.url, cfg.fail_safe) == ("opcua", "opc.tcp://b:2", "zero")
+    assert cfg.timeout == 0.5
     assert (cfg.certificate, cfg.private_key) == ("c.pem", "k.pem")
     assert plant_config(table, plant_io="sim", fail_safe="hold").kind == "sim"
     assert plant_config(table) == table
@@ -149,9 +150,9 @@ def test_an_opcua_server_gone_at_start_up_is_one_line_and_exit_2(
     assert "Traceback" not in "\n".join(err)
 
 
-def run_local(tmp_path: Path, cwd: Path, duration: float, extra: list[str]) -> tuple[
-    subprocess.CompletedProcess[str], dict, list[dict[str, str]]
-]:
+def run_local(
+    tmp_path: Path, cwd: Path, duration: float, extra: list[str]
+) -> tuple[subprocess.CompletedProcess[str], dict, list[dict[str, str]]]:
     """A remote process and ``local`` run from ``cwd``; the local's result, stats and log."""
     with rt.Processes() as procs:
         remote = procs.start(
