@@ -196,6 +196,7 @@ def test_fail_safe_action_when_the_device_is_back(fail_safe: str, first: float) 
     g.write(0.7, 0.2)
     assert dev.writes[:2] == [0.2, first]
     assert dev.writes[-1] == 0.7 and g.u_written == 0.7
+    assert [u for _, u in g.events] == dev.writes  # the writes that reached the device
     assert ("fail-safe 0" in lines[-1]) == (fail_safe == "zero")
 
 
@@ -292,3 +293,19 @@ def test_worker_thread_hands_back_the_driver_s_exception() -> None:
 
     with pytest.raises(PlantIOError, match="status"):
         WorkerThread()(boom, 5.0)
+
+
+def test_a_reconnection_attempt_takes_at_most_the_deadline_as_a_whole() -> None:
+    g, dev, wall, _ = guarded("zero")
+    dev.fail = PlantIOError("disconnected", "gone")
+    g.read(0.0)
+    dev.fail = None
+    wall.t = 0.1
+
+    def slow_open() -> None:
+        wall.t += DEADLINE * 0.8  # the open alone is in time, the fail-safe write is not
+
+    dev.open = slow_open  # type: ignore[method-assign]
+    dev.slow = DEADLINE * 0.3
+    assert g.read(0.1) is None and g.in_fault
+    assert g.faults["disconnected"] == 1 and sum(g.faults.values()) == 1

@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import importlib.util
 import json
+import math
 import subprocess
 from pathlib import Path
 
@@ -61,6 +62,7 @@ def test_sim_runs_on_the_loop_thread_and_a_plug_in_on_a_worker(
 ) -> None:
     g = guarded_plant(SC, PlantIOConfig(), time_scale=1.0, mono=lambda: 0.0)
     assert isinstance(g.plant, SimulatedPlant) and g.runner is direct
+    assert g.deadline == math.inf  # a preemption of the process is no fault of the plant
     monkeypatch.chdir(EXAMPLES)
     cfg = PlantIOConfig("python", target="daq_driver:DaqDriver")
     g = guarded_plant(SC, cfg, time_scale=1.0, mono=lambda: 0.0)

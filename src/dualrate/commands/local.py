@@ -23,7 +23,7 @@ if TYPE_CHECKING:  # the runtime is imported by run(), so that --help stays fast
 def register(sub: Any) -> None:
     p = sub.add_parser(
         "local",
-        help="run the local side (sensor, actuator, simulated plant) over UDP",
+        help="run the local side (sensor, actuator, plant I/O) over UDP",
         description="Sample at NT, actuate at T on monotonic deadlines, apply control packets "
         "as they arrive. Writes the per-period log, the stats, and the network trace.",
     )
@@ -88,7 +88,8 @@ def trace_path(log: str) -> Path:
 
 
 def write_fine_log(path: str | Path, sc: Scenario, report: LocalReport, duration: float) -> None:
-    """``t,r,y,u`` at every basic period, rebuilt exactly from the plant's actuation events."""
+    """``t,r,y,u`` at every basic period, rebuilt exactly from the plant's actuation events
+    (the writes that reached the device, through the scenario's plant)."""
     import numpy as np
 
     from dualrate.runtime.plant_io import trajectory

@@ -13,6 +13,7 @@ maps it to wall time (``--time-scale``).
 
 from __future__ import annotations
 
+import math
 import os
 import select
 import socket
@@ -39,8 +40,8 @@ class LocalNode:
         The loop's logic; prime it with the plant's reading at rest (``plant.read(0.0)``).
     plant : PlantIO
         The plant (simulated or a hardware driver); one that is not a
-        :class:`~dualrate.runtime.plant_guard.GuardedPlant` is guarded with a deadline of
-        half the fast period T (wall), on the loop's thread.
+        :class:`~dualrate.runtime.plant_guard.GuardedPlant` is guarded with no deadline,
+        on the loop's thread (its failures are faults, its times are measured).
     sock : socket.socket
         A UDP socket connected to the remote (or to a relay in front of it).
     clock : ScaledClock
@@ -71,9 +72,7 @@ class LocalNode:
         self.plant = (
             plant
             if isinstance(plant, GuardedPlant)
-            else GuardedPlant(
-                plant, deadline=session.config.timing.T / 2 * clock.scale, mono=clock.mono
-            )
+            else GuardedPlant(plant, deadline=math.inf, mono=clock.mono)
         )
         self.sock = sock
         self.clock = clock

@@ -45,6 +45,7 @@ Examples
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from collections import Counter
@@ -70,14 +71,28 @@ def direct(fn: Callable[[], R], timeout: float) -> R:
     return fn()
 
 
+def _scheduling() -> tuple[int, int] | None:
+    """The calling thread's scheduling policy and priority (Linux), or ``None``."""
+    try:
+        return os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
+    except (AttributeError, OSError):
+        return None
+
+
 class _Job:
     def __init__(self, fn: Callable[[], Any]) -> None:
         self.fn = fn
         self.done = threading.Event()
         self.value: Any = None
         self.exc: BaseException | None = None
+        self.sched = _scheduling()  # the loop's, for the worker to take
 
     def run(self) -> None:
+        if self.sched is not None and self.sched != _scheduling():
+            try:  # a worker below the loop's SCHED_FIFO would hold the GIL and be preempted
+                os.sched_setscheduler(0, self.sched[0], os.sched_param(self.sched[1]))
+            except OSError:
+                pass
         try:
             self.value = self.fn()
         except BaseException as exc:  # handed back to the loop's thread
@@ -88,6 +103,8 @@ class _Job:
 class WorkerThread:
     """A runner that makes each call on a worker thread and waits at most ``timeout`` for it.
 
+    The worker takes the calling thread's scheduling policy (``SCHED_FIFO`` with
+    ``--rt-priority``), so that it is not preempted while it holds the interpreter's lock.
     A call that does not return in time raises ``PlantIOError("timeout", ...)`` and its
     thread is left behind (a daemon, it never holds the process up); the next call gets a
     new one. This is how a driver that hangs cannot hold the loop past the deadline.
@@ -167,7 +184,9 @@ class GuardedPlant:
     plant : PlantIO
         The driver (it may have ``open()`` and ``close()``).
     deadline : float
-        Wall seconds a read, a write or an ``open()`` may take (a longer one is a fault).
+        Wall seconds a read or a write may take (a longer one is a fault), and a
+        reconnection attempt (``close()``, ``open()`` and the fail-safe write) as a whole: a
+        call that triggers an attempt holds the loop at most twice the deadline.
     fail_safe : {"hold", "zero"}
         ``hold``: the device keeps the last action it took; ``zero``: 0 is written first
         when the device is back.
@@ -230,27 +249,32 @@ class GuardedPlant:
         self.attempts = 0
         self.missing = 0
         self.u_written: float | None = None
+        self._events: list[tuple[float, float]] = []
         self._wait = backoff[0]
         self._retry_at = math.inf
         self._tries = 0  # reconnection attempts of the current fault
 
     @property
     def events(self) -> list[tuple[float, float]]:
-        """The driver's ``(now, u)`` record of its writes, if it keeps one."""
-        return list(getattr(self.plant, "events", []))
+        """``(now, u)`` of every write that reached the device in time, in order (the
+        fail-safe 0 included): the simulated plant's own record, whatever the driver."""
+        return self._events
 
-    def _call(self, fn: Callable[[], R], times: list[float] | None, what: str) -> R:
+    def _call(
+        self, fn: Callable[[], R], times: list[float] | None, what: str, limit: float = 0.0
+    ) -> R:
+        """``fn()`` through the runner; a fault when it takes longer than ``limit`` (default:
+        the deadline)."""
+        limit = limit or self.deadline
         t0 = self.mono()
         try:
-            return_value = self.runner(fn, self.deadline)
+            return_value = self.runner(fn, limit)
         finally:
             took = self.mono() - t0
             if times is not None:
                 times.append(took)
-        if took > self.deadline:
-            raise PlantIOError(
-                "timeout", f"{what} took {took * 1e3:.1f} ms > {self.deadline * 1e3:.1f} ms"
-            )
+        if took > limit:
+            raise PlantIOError("timeout", f"{what} took {took * 1e3:.1f} ms > {limit * 1e3:.1f} ms")
         return return_value
 
     def read(self, now: float) -> tuple[float, tuple[float, ...]] | None:
@@ -282,6 +306,7 @@ class GuardedPlant:
             self._enter(exc, now, "write")
             return False
         self.u_written = u
+        self._events.append((now, float(u)))
         return True
 
     def _enter(self, exc: Exception, now: float, what: str) -> None:
@@ -307,19 +332,28 @@ class GuardedPlant:
             return False
         self.attempts += 1
         self._tries += 1
+        t0 = self.mono()
+
+        def left() -> float:  # the attempt as a whole takes at most the deadline
+            rem = self.deadline - (self.mono() - t0)
+            if rem <= 0:
+                raise PlantIOError("timeout", "reconnection took the whole deadline")
+            return rem
+
         try:
             close = getattr(self.plant, "close", None)
             if close is not None:
                 try:
-                    self._call(close, None, "close")
+                    self._call(close, None, "close", left())
                 except Exception:
                     pass  # the link is gone already
             open_ = getattr(self.plant, "open", None)
             if open_ is not None:
-                self._call(open_, None, "open")
+                self._call(open_, None, "open", left())
             if self.fail_safe == "zero":
-                self._call(lambda: self.plant.write(0.0, now), self.write_s, "write")
+                self._call(lambda: self.plant.write(0.0, now), self.write_s, "write", left())
                 self.u_written = 0.0
+                self._events.append((now, 0.0))
         except Exception:
             self._wait = min(self.backoff[1], 2.0 * self._wait)
             self._retry_at = self.mono() + self._wait

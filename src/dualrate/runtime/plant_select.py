@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import math
 import os
 import sys
 from collections.abc import Callable
@@ -163,7 +164,8 @@ def guarded_plant(
 
     A user's driver runs on a :class:`~dualrate.runtime.plant_guard.WorkerThread` (a call
     that hangs cannot hold the loop); the simulated plant and the OPC UA client (which keeps
-    its own timeout) run on the loop's thread.
+    its own timeout) run on the loop's thread. The simulated plant has no deadline: it
+    cannot fail, and a preemption of the process is not a fault of the plant.
     """
     limit = deadline(sc, config, time_scale)
     driver = build_driver(sc, config, limit)
@@ -171,7 +173,7 @@ def guarded_plant(
     open_driver(driver, where[config.kind])
     return GuardedPlant(
         driver,
-        deadline=limit,
+        deadline=math.inf if config.kind == "sim" else limit,
         fail_safe=config.fail_safe,
         mono=mono,
         log=log,
