@@ -309,3 +309,13 @@ def test_a_reconnection_attempt_takes_at_most_the_deadline_as_a_whole() -> None:
     dev.slow = DEADLINE * 0.3
     assert g.read(0.1) is None and g.in_fault
     assert g.faults["disconnected"] == 1 and sum(g.faults.values()) == 1
+
+
+def test_the_rest_reading_has_its_own_limit_and_raises() -> None:
+    g, dev, _, lines = guarded()
+    dev.slow = DEADLINE * 4
+    assert g.rest_reading(1.0) == (0.1, (0.1, 0.0))
+    dev.reading = (math.nan, ())
+    with pytest.raises(PlantIOError, match="not finite"):
+        g.rest_reading(1.0)
+    assert not g.in_fault and lines == []

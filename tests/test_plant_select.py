@@ -20,6 +20,7 @@ from dualrate.runtime.plant_guard import WorkerThread, direct
 from dualrate.runtime.plant_io import SimulatedPlant
 from dualrate.runtime.plant_select import deadline, guarded_plant, load_driver, plant_config
 from dualrate.scenarios import load_scenario
+from dualrate.scenarios.loader import resources
 from dualrate.scenarios.plant_io import PlantIOConfig
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -172,11 +173,21 @@ def run_local(
     return res, stats, log
 
 
+def with_timeout(tmp_path: Path, timeout: float) -> Path:
+    """The ``experiment`` scenario with ``[plant_io] timeout``."""
+    path = tmp_path / "s.toml"
+    text = (resources.files("dualrate.scenarios") / "experiment.toml").read_text()
+    path.write_text(text + f"\n[plant_io]\ntimeout = {timeout}\n")
+    return path
+
+
 @rt.realtime
 def test_the_example_driver_runs_the_loop(tmp_path: Path) -> None:
     """examples/daq_driver.py, loaded by ``--plant-io python:...``: every period measured,
     the remote answers, the cart follows the reference (0.05 m steps)."""
-    res, st, log = run_local(tmp_path, EXAMPLES, 4.0, ["--plant-io", "python:daq_driver:DaqDriver"])
+    scenario = with_timeout(tmp_path, 1.0)  # wall s: the driver is well in time, under any load
+    extra = ["--plant-io", "python:daq_driver:DaqDriver", "--scenario", str(scenario)]
+    res, st, log = run_local(tmp_path, EXAMPLES, 4.0, extra)
     assert st["plant_io"] == "python" and sum(st["plant_faults"].values()) == 0
     assert st["packets"]["sent_lr"] == st["periods"] == len(log) == 20
     assert st["packets"]["recv_rl"] > 0
@@ -223,9 +234,7 @@ def test_a_faulty_driver_never_stops_the_loop(tmp_path: Path, fail_safe: str) ->
     the log, each fault counted by kind and logged on entry and exit, and the periods without
     a reading sent no measurement."""
     (tmp_path / "flaky_rig.py").write_text(FLAKY)
-    scenario = tmp_path / "s.toml"
-    text = (EXAMPLES.parent / "src/dualrate/scenarios/experiment.toml").read_text()
-    scenario.write_text(text + "\n[plant_io]\ntimeout = 0.2\n")  # wall s: no load trips it
+    scenario = with_timeout(tmp_path, 0.2)  # wall s: only the hang trips it
     extra = ["--plant-io", "python:flaky_rig:Flaky", "--scenario", str(scenario)]
     res, st, log = run_local(tmp_path, tmp_path, 8.0, [*extra, "--fail-safe", fail_safe])
     faults = st["plant_faults"]

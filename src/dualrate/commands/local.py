@@ -147,10 +147,11 @@ def run(args: argparse.Namespace) -> int:
     )
     sock = connect_udp(addr, "--remote")
     plant = guarded_plant(sc, io, time_scale=args.time_scale, mono=time.monotonic, log=stderr_line)
-    rest = plant.read(0.0)
-    if rest is None:
+    try:  # before t = 0: the start-up's limit, not the loop's deadline
+        rest = plant.rest_reading(max(1.0, plant.deadline))
+    except Exception as exc:
         plant.close()
-        raise InputError("--plant-io", io.kind, "no reading from the plant at start-up")
+        raise InputError("--plant-io", io.kind, f"no reading at start-up ({exc})") from None
     stop = StopFlag().install()
     if key is None:
         print("dualrate local: --insecure: packets are NOT authenticated", file=sys.stderr)

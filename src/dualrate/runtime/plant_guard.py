@@ -277,6 +277,21 @@ class GuardedPlant:
             raise PlantIOError("timeout", f"{what} took {took * 1e3:.1f} ms > {limit * 1e3:.1f} ms")
         return return_value
 
+    def rest_reading(self, limit: float) -> tuple[float, tuple[float, ...]]:
+        """The reading before the run (at scenario time 0), within ``limit`` wall seconds:
+        a failure raises (it is not a fault of the loop, which has not begun)."""
+        return self._checked(self._call(lambda: self.plant.read(0.0), self.read_s, "read", limit))
+
+    def _checked(self, reading: Any) -> tuple[float, tuple[float, ...]]:
+        """``(y, x)`` as floats; a bad reading is an ``error``."""
+        y, x = reading
+        out = (float(y), tuple(float(v) for v in x))
+        if not all(math.isfinite(v) for v in (out[0], *out[1])):
+            raise PlantIOError("error", f"bad reading y={y!r} x={x!r}: not finite")
+        if self.n_state is not None and len(out[1]) not in (0, self.n_state):
+            raise PlantIOError("error", f"bad reading: state of {len(out[1])} values")
+        return out
+
     def read(self, now: float) -> tuple[float, tuple[float, ...]] | None:
         """Output and state at ``now`` (scenario s), or ``None`` on a fault or in the fault
         state."""
@@ -284,12 +299,7 @@ class GuardedPlant:
             self.missing += 1
             return None
         try:
-            y, x = self._call(lambda: self.plant.read(now), self.read_s, "read")
-            reading = (float(y), tuple(float(v) for v in x))
-            if not all(math.isfinite(v) for v in (reading[0], *reading[1])):
-                raise PlantIOError("error", f"bad reading y={y!r} x={x!r}: not finite")
-            if self.n_state is not None and len(reading[1]) not in (0, self.n_state):
-                raise PlantIOError("error", f"bad reading: state of {len(reading[1])} values")
+            reading = self._checked(self._call(lambda: self.plant.read(now), self.read_s, "read"))
         except Exception as exc:
             self._enter(exc, now, "read")
             self.missing += 1
