@@ -212,6 +212,17 @@ def scenario_doc(c: Chooser) -> dict[str, Any]:
     if _maybe(c, "reference_y"):
         doc["reference_y"] = _reference(c, "reference_y", duration)
     _sensing(c, doc)
+    if _maybe(c, "plant_io"):  # how the local reaches the plant: no simulation reads it
+        doc["plant_io"] = {
+            "kind": c.pick("plant_io.kind", ("sim", "opcua", "python")),
+            "url": "opc.tcp://127.0.0.1:4840",
+            **{key: f"ns=2;s=rig.{key[0]}" for key in ("y_node", "u_node", "x_node")},
+            "target": "rig:Driver",
+            "fail_safe": c.pick("plant_io.fail_safe", ("hold", "zero")),
+            "timeout": c.num("plant_io.timeout", 0.001, 0.1),
+            "certificate": "client.pem",
+            "private_key": "client.key",
+        }
     if _maybe(c, "choices"):
         doc["choices"] = {"note": "what the paper leaves open"}
     return doc

@@ -12,11 +12,11 @@ import pytest
 from dualrate.runtime.plant_guard import (
     FAULT_KINDS,
     GuardedPlant,
-    WorkerThread,
     backoff_schedule,
     fault_kind,
 )
 from dualrate.runtime.plant_io import PlantIOError
+from dualrate.runtime.plant_worker import WorkerThread
 
 DEADLINE = 0.025
 

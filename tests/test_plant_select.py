@@ -16,9 +16,10 @@ import rt
 from dualrate.cli import main
 from dualrate.errors import InputError
 from dualrate.runtime.netaddr import free_port
-from dualrate.runtime.plant_guard import WorkerThread, direct
+from dualrate.runtime.plant_guard import direct
 from dualrate.runtime.plant_io import SimulatedPlant
 from dualrate.runtime.plant_select import deadline, guarded_plant, load_driver, plant_config
+from dualrate.runtime.plant_worker import WorkerThread
 from dualrate.scenarios import load_scenario
 from dualrate.scenarios.loader import resources
 from dualrate.scenarios.plant_io import PlantIOConfig

@@ -31,8 +31,9 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
 from dualrate.errors import InputError
-from dualrate.runtime.plant_guard import GuardedPlant, WorkerThread, direct
+from dualrate.runtime.plant_guard import GuardedPlant, direct
 from dualrate.runtime.plant_io import PlantIO, PlantIOError, SimulatedPlant
+from dualrate.runtime.plant_worker import WorkerThread
 from dualrate.scenarios.loader import is_target
 from dualrate.scenarios.plant_io import PlantIOConfig
 
@@ -162,7 +163,7 @@ def guarded_plant(
 ) -> GuardedPlant:
     """The driver of ``config``, opened, behind its deadline and fail-safe action.
 
-    A user's driver runs on a :class:`~dualrate.runtime.plant_guard.WorkerThread` (a call
+    A user's driver runs on a :class:`~dualrate.runtime.plant_worker.WorkerThread` (a call
     that hangs cannot hold the loop); the simulated plant and the OPC UA client (which keeps
     its own timeout) run on the loop's thread. The simulated plant has no deadline: it
     cannot fail, and a preemption of the process is not a fault of the plant.
