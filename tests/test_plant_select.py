@@ -8,6 +8,8 @@ import importlib.util
 import json
 import math
 import subprocess
+import sys
+import types
 from pathlib import Path
 
 import pytest
@@ -253,3 +255,34 @@ def test_a_faulty_driver_never_stops_the_loop(tmp_path: Path, fail_safe: str) ->
     assert missing == st["measurements_missing"] > 0
     assert st["packets"]["sent_lr"] + missing == st["periods"]
     assert st["packets"]["recv_rl"] > 0
+
+
+def test_opcua_builds_the_client_by_its_path_with_the_table_and_the_deadline(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """``--plant-io opcua`` imports ``dualrate.runtime.opcua.client.OpcUaPlant`` when it is
+    asked for, and builds it with the merged table, the sensing and the deadline (a stand-in
+    module here, so that this holds whether or not the client is in the tree)."""
+    made: list[tuple[PlantIOConfig, str, float]] = []
+
+    class FakeClient:
+        def __init__(self, config: PlantIOConfig, *, measures: str, timeout: float) -> None:
+            made.append((config, measures, timeout))
+
+        def open(self) -> None:
+            pass
+
+        def read(self, now: float) -> tuple[float, tuple[float, ...]]:
+            return 0.0, ()
+
+        def write(self, u: float, now: float) -> None:
+            pass
+
+    package, client = types.ModuleType("dualrate.runtime.opcua"), types.ModuleType("client")
+    client.OpcUaPlant = FakeClient  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "dualrate.runtime.opcua", package)
+    monkeypatch.setitem(sys.modules, "dualrate.runtime.opcua.client", client)
+    cfg = plant_config(PlantIOConfig(fail_safe="zero"), plant_io="opcua", url="opc.tcp://h:4840")
+    g = guarded_plant(SC, cfg, time_scale=0.5, mono=lambda: 0.0)
+    assert made == [(cfg, "output", 0.025)]
+    assert g.deadline == 0.025 and g.fail_safe == "zero" and g.runner is direct

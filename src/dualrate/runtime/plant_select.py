@@ -126,7 +126,10 @@ def build_driver(sc: Scenario, config: PlantIOConfig, timeout: float) -> PlantIO
         from dualrate.runtime.opcua.client import OpcUaPlant
     except ImportError as exc:
         raise InputError(OPTION, "opcua", f"the OPC UA client is not available ({exc})") from None
-    plant: PlantIO = OpcUaPlant(config, measures=sc.sensor.measures, timeout=timeout)
+    try:
+        plant: PlantIO = OpcUaPlant(config, measures=sc.sensor.measures, timeout=timeout)
+    except Exception as exc:
+        raise InputError(OPTION, config.url, f"the OPC UA client failed: {_what(exc)}") from None
     return plant
 
 
