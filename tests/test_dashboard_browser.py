@@ -41,7 +41,7 @@ FLAGS = (
     "--disable-sync",
     "--window-size=1400,1250",
 )
-DURATION = 40.0
+DURATION = 60.0
 """Scenario seconds of the local run: 10 s of wall time at the tests' time scale."""
 
 
@@ -121,9 +121,10 @@ def follow_live_run(
         periods = lambda: int(driver.find_element("id", "periods").text or 0)  # noqa: E731
         rt.wait_for(lambda: periods() > 0)
         first, p1 = driver.get_screenshot_as_png(), periods()
-        time.sleep(3.0)
-        second, p2 = driver.get_screenshot_as_png(), periods()
         seen["running"] = driver.find_element("id", "status").text
+        # the next periods, however slowly a loaded machine draws them
+        rt.wait_for(lambda: periods() >= p1 + 4, 120)
+        second, p2 = driver.get_screenshot_as_png(), periods()
         seen["shots_differ"], seen["periods"] = first != second, (p1, p2)
         rt.wait_for(lambda: driver.find_element("id", "status").text == "finished", 120)
         rt.wait_for(lambda: api_state(url) is not None)
