@@ -20,7 +20,9 @@ def register(sub: Any) -> None:
         help="run remote, relay and local on loopback for nominal and each strategy (Table 4)",
         description="Start remote, impairment relay and local as child processes for the "
         "nominal run (no impairment) and each strategy; compute J1, J2 against the nominal "
-        "run, draw Figure 10/11-style plots, write DIR/summary.json.",
+        "run, draw Figure 10/11-style plots, write DIR/summary.json. A scenario with "
+        "[reference_y] (lissajous) runs both axes: one remote, a relay and a local per axis "
+        "on one clock; Figure 12 and DIR/report.md.",
     )
     # The networked strategies, as runtime.experiment.NETWORKED, without importing the runtime.
     networked = [s.name for s in STRATEGIES.values() if s.networked]
@@ -105,6 +107,10 @@ def run(args: argparse.Namespace) -> int:
     strategies = list(NETWORKED) if args.strategy == "all" else ["dd-np", args.strategy]
     strategies = list(dict.fromkeys(strategies))
     prio = rt_priority_available() if args.rt_priority is None else args.rt_priority
+    if sc.reference_y is not None:  # two axes (Figure 12): commands/_experiment_axes.py
+        from dualrate.commands._experiment_axes import run_axes
+
+        return run_axes(args, sc, strategies, prio)
     dashboard = experiment_dashboard(args.dashboard)
     from tqdm import tqdm
 

@@ -48,7 +48,25 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--fine-log", default=None, help="also write t,r,y,u at the basic period t (CSV)"
     )
-    p.add_argument("--plant-id", type=int, default=1, help="plant identifier (default 1)")
+    p.add_argument(
+        "--plant-id",
+        type=int,
+        default=None,
+        help="plant identifier (default 1; with --axis the axis's: x 1, y 2)",
+    )
+    p.add_argument(
+        "--axis",
+        choices=("x", "y"),
+        default=None,
+        help="run this axis of a [reference_y] scenario (y: the reference_y table)",
+    )
+    p.add_argument(
+        "--start-at",
+        type=float,
+        default=None,
+        help="CLOCK_MONOTONIC instant (s) of scenario time 0, so that the locals of several "
+        "axes share one clock (default: as soon as the local is set up)",
+    )
     p.add_argument(
         "--seed",
         type=int,
@@ -101,8 +119,13 @@ def run(args: argparse.Namespace) -> int:
     from dualrate.runtime.realtime import enter_realtime
     from dualrate.runtime.signals import StopFlag
     from dualrate.scenarios import load_scenario
+    from dualrate.scenarios.axes import AXIS_PLANT_IDS, axis_scenario
 
     sc = load_scenario(args.scenario)
+    if args.axis is not None:
+        sc = axis_scenario(sc, args.axis)
+    if args.plant_id is None:
+        args.plant_id = 1 if args.axis is None else AXIS_PLANT_IDS[args.axis]
     strategy = get(args.strategy)
     if not (args.duration > 0 and math.isfinite(args.duration)):
         raise InputError("--duration", "duration", "must be positive")
@@ -138,8 +161,18 @@ def run(args: argparse.Namespace) -> int:
     )
     dash = start_dashboard(args, session, scenario=sc.name)
     clock = ScaledClock(args.time_scale, time.monotonic() + 0.02)
-    node = LocalNode(session, plant, sock, clock, observer=None if dash is None else dash.feed)
+    node = LocalNode(
+        session,
+        plant,
+        sock,
+        clock,
+        observer=None if dash is None else dash.feed,
+        start_at=args.start_at,
+    )
     sched = enter_realtime(args.rt_priority)
+    if args.start_at is not None and args.start_at <= time.monotonic():
+        late = time.monotonic() - args.start_at
+        raise InputError("--start-at", "start_at", f"the instant passed {late:.3f} s ago")
     try:
         node.run(stop)
     finally:

@@ -46,6 +46,12 @@ def register(sub: Any) -> None:
         default=0,
         help="SCHED_FIFO priority 1-99 for the loop (default 0: normal scheduling)",
     )
+    p.add_argument(
+        "--axes",
+        default=None,
+        help="serve the axes of a [reference_y] scenario, e.g. x,y: plant id 1 is the X axis "
+        "(the reference), 2 the Y axis (reference_y); other plant ids get the X axis",
+    )
     p.set_defaults(func=run)
 
 
@@ -57,9 +63,12 @@ def run(args: argparse.Namespace) -> int:
     from dualrate.runtime.remote_session import RemoteSession, default_wait_lr
     from dualrate.runtime.signals import StopFlag
     from dualrate.scenarios import load_scenario
+    from dualrate.scenarios.axes import AXIS_PLANT_IDS, axis_scenario, parse_axes
 
     sc = load_scenario(args.scenario)
     strategy = get(args.strategy)
+    axes = () if args.axes is None else parse_axes(args.axes, sc)
+    systems = {AXIS_PLANT_IDS[a]: axis_scenario(sc, a).system() for a in axes}
     if not args.time_scale > 0:
         raise InputError("--time-scale", "time_scale", "must be positive")
     wait = default_wait_lr(sc.config, sc.network.delay.upper)
@@ -80,6 +89,7 @@ def run(args: argparse.Namespace) -> int:
         wait_lr=wait,
         session_id=new_session(),
         time_scale=args.time_scale,
+        systems=systems,
     )
     server = RemoteServer(session, sock)
     host, port = sock.getsockname()

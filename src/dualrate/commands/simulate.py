@@ -42,6 +42,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "from --seed or the scenario's seed)",
     )
     p.add_argument("--reference", default=None, help="reference CSV t,r (linear interpolation)")
+    p.add_argument(
+        "--axis",
+        choices=("x", "y"),
+        default=None,
+        help="simulate this axis of a [reference_y] scenario (y: the reference_y table), "
+        "e.g. to replay the trace of that axis of `experiment --scenario lissajous`",
+    )
     opt.add_variant(p)
     opt.add_out(p, "out/simulate")
 
@@ -72,6 +79,10 @@ def run(args: argparse.Namespace) -> int:
     from dualrate.summary import summarise
 
     sc = opt.variant(args, load_scenario(args.scenario))
+    if args.axis is not None:
+        from dualrate.scenarios.axes import axis_scenario
+
+        sc = axis_scenario(sc, args.axis)
     dur = opt.duration(args, sc)
     tm = sc.config.timing
     n_periods = math.ceil(tm.steps(dur) / tm.steps_per_period)

@@ -49,8 +49,18 @@ def responses(
     return _plot_responses(results, realisation, title=title, path=path)
 
 
-def figure12(lis: Lissajous, path: str | Path) -> Figure:
-    """The X-Y path of each strategy (steady cycle) and both axes over time with losses."""
+def figure12(
+    lis: Lissajous,
+    path: str | Path,
+    *,
+    realisation_y: Realisation | None = None,
+    title: str | None = None,
+) -> Figure:
+    """The X-Y path of each strategy (steady cycle) and both axes over time with losses.
+
+    ``realisation_y``: the Y axis's own losses, when the axes do not share one network (the
+    UDP run of ``experiment``); ``title``: the title over the axes' plots instead of the
+    shared-network one."""
     fig = plt.figure(figsize=(12, 6.5))
     gs = fig.add_gridspec(2, 2, width_ratios=[1.1, 1.4])
     ax = fig.add_subplot(gs[:, 0])
@@ -75,22 +85,23 @@ def figure12(lis: Lissajous, path: str | Path) -> Figure:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     t0 = float(nom.t[start])
-    ax.set_title(f"Figure 12: path for t >= {t0:.0f} s (one cycle)")
+    ax.set_title(f"Figure 12: path for t >= {t0:.0f} s" + (" (one cycle)" if start else ""))
     ax.legend(fontsize=8, loc="upper right")
     ax.grid(alpha=0.3)
-    for axis, res in ((axx, lis.x), (axy, lis.y)):
+    reals = (lis.realisation, lis.realisation if realisation_y is None else realisation_y)
+    for axis, res, real in ((axx, lis.x, reals[0]), (axy, lis.y, reals[1])):
         first = next(iter(res.values()))
         axis.plot(first.t, first.r, color="0.6", lw=1)
         for name, r in res.items():
             axis.plot(r.t, r.y, STYLES.get(name, "-"), color=COLORS.get(name), lw=1, label=name)
         lo, hi = float(np.min(first.r)), float(np.max(first.r))
         span = (hi - lo) or 1.0
-        loss_markers(axis, lis.realisation, first.NT, scale=0.04 * span, base=lo - 0.25 * span)
+        loss_markers(axis, real, first.NT, scale=0.04 * span, base=lo - 0.25 * span)
         axis.grid(alpha=0.3)
     axx.set_ylabel("x (m)")
     axy.set_ylabel("y (m)")
     axy.set_xlabel("t (s)")
-    axx.set_title("both axes share one packet per period: same losses (dots) and delays")
+    axx.set_title(title or "both axes share one packet per period: same losses (dots) and delays")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     return fig

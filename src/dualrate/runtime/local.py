@@ -45,6 +45,9 @@ class LocalNode:
     lead : float
         Wall seconds between :meth:`run` being called and scenario time 0; :meth:`run`
         re-anchors ``clock.start`` there.
+    start_at : float or None
+        The monotonic instant of scenario time 0 instead (``--start-at``: the locals of two
+        axes share one clock); :meth:`run` raises ``ValueError`` if it has passed.
     spin : float
         Wall seconds before each deadline from which the loop polls instead of sleeping.
     observer : callable or None
@@ -63,12 +66,14 @@ class LocalNode:
         lead: float = 0.01,
         spin: float = 0.0003,
         observer: Callable[[LocalNode], None] | None = None,
+        start_at: float | None = None,
     ) -> None:
         self.session = session
         self.plant = plant
         self.sock = sock
         self.clock = clock
         self.lead = lead
+        self.start_at = start_at
         self.spin = spin
         self.observer = observer
         self.figures = LoopFigures(time_scale=clock.scale, pid=os.getpid())
@@ -121,7 +126,11 @@ class LocalNode:
         """Run the session to its end or until ``stop()`` (checked before every event)."""
         session, fig = self.session, self.figures
         self.sock.setblocking(False)
-        self.clock.start = self.clock.mono() + self.lead  # scenario t = 0, after all set-up
+        now = self.clock.mono()
+        if self.start_at is not None and self.start_at <= now:
+            raise ValueError(f"start_at: the instant passed {now - self.start_at:.3f} s ago")
+        # scenario t = 0, after all set-up
+        self.clock.start = now + self.lead if self.start_at is None else self.start_at
         t_wall0 = time.monotonic()
         fig.mono_start = self.clock.start
         try:

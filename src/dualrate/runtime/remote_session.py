@@ -48,6 +48,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections import Counter, deque
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -131,6 +132,11 @@ class RemoteSession:
         This process's session id (:func:`~dualrate.runtime.blackchannel.new_session`).
     time_scale : float
         Seconds of the session's time (``now``) per scenario second.
+    systems : mapping or None
+        The system of some plant ids (``{plant_id: System}``, e.g. the two axes of
+        Figure 12, :data:`~dualrate.scenarios.axes.AXIS_PLANT_IDS`): their reference, plant
+        and model; the other plant ids have ``system``. The timing, the controller and the
+        sensor must be ``system``'s.
 
     Attributes
     ----------
@@ -151,10 +157,16 @@ class RemoteSession:
         wait_lr: float,
         session_id: int,
         time_scale: float = 1.0,
+        systems: Mapping[int, System] | None = None,
     ) -> None:
         if not time_scale > 0:
             raise ValueError("time_scale: must be positive")
         config = system.config
+        self.systems = dict(systems or {})
+        for pid, other in self.systems.items():
+            if other.config != config or other.sensor != system.sensor:
+                raise ValueError(f"systems: plant {pid}: timing, controller and sensor must be "
+                                 "the remote's")
         self.system = system
         self.config = config
         self.strategy = strategy
@@ -173,7 +185,16 @@ class RemoteSession:
         self._predictor = (
             Predictor(config, system.model, strategy.kind) if strategy.prediction else None
         )
+        self._predictors = {  # a plant with a model of its own has a prediction stage of its own
+            pid: Predictor(config, other.model, strategy.kind)
+            for pid, other in self.systems.items()
+            if strategy.prediction and other.model is not system.model
+        }
         self._estimates = system.new_estimator(strategy.prediction) is not None
+        # The first controller built imports and caches what every one needs (about 0.1 s
+        # without a prediction stage): build it now, not at the first plant's first answer.
+        for pid in (0, *self.systems):
+            self._controller(pid, 0)
 
     # -- time ------------------------------------------------------------------------------
     def get_timer(self) -> float | None:
@@ -267,7 +288,10 @@ class RemoteSession:
 
     def _controller(self, plant_id: int, k_first: int) -> RemoteController:
         c = RemoteController.for_system(
-            self.system, self.strategy, plant_id=plant_id, predictor=self._predictor
+            self.systems.get(plant_id, self.system),
+            self.strategy,
+            plant_id=plant_id,
+            predictor=self._predictors.get(plant_id, self._predictor),
         )
         c.start_at_rest(k_first)  # the loop is at rest before its first period
         return c

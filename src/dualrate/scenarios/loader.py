@@ -192,6 +192,13 @@ def parse(file: str, data: dict[str, Any]) -> Scenario:
     if rys is not None:
         reference_y = _reference(rys)
         rys.done()
+    axes_network = "independent"
+    axs = top.optional_section("axes")
+    if axs is not None:
+        if reference_y is None:
+            raise axs.error("network", "needs a [reference_y] table (a second axis)")
+        axes_network = axs.string("network", "independent", ("independent", "shared"))
+        axs.done()
 
     sensor, estimator = _sensing(top, file)
     if sensor.measures == "output" and estimator is not None:
@@ -221,6 +228,7 @@ def parse(file: str, data: dict[str, Any]) -> Scenario:
         reference_y,
         sensor,
         estimator,
+        axes_network=axes_network,
     )
 
 

@@ -50,6 +50,10 @@ class Scenario:
         ``[estimator]``: the remote's state estimator for output-only sensing.
     plant_io : PlantIOConfig
         ``[plant_io]``: how the local side reaches the plant (default: simulated inside it).
+    axes_network : str
+        ``[axes] network``: whether the two axes of a ``[reference_y]`` scenario share one
+        network over UDP (``"shared"``: the same losses and delays) or not
+        (``"independent"``, the default); see :mod:`dualrate.scenarios.axes`.
     """
 
     name: str
@@ -67,6 +71,7 @@ class Scenario:
     sensor: Sensor = field(default_factory=Sensor)
     estimator: EstimatorConfig | None = None
     plant_io: PlantIOConfig = field(default_factory=PlantIOConfig)
+    axes_network: str = "independent"
 
     def plant(self, q: float | None = None, r: float | None = None) -> Plant:
         """The real plant, with the scenario's mismatch unless ``q``/``r`` are given."""
