@@ -51,7 +51,7 @@ from dualrate.scenarios.axes import AXIS_PLANT_IDS, axes_of, axis_scenario
 from dualrate.simulate.result import SimulationResult
 from dualrate.summary import summarise
 
-START_LEAD = 4.0
+START_LEAD = 3.0
 """Wall seconds from the locals' launch to their common scenario time 0 (``--start-at``):
 enough for both to import and set up on a loaded machine."""
 
@@ -116,7 +116,7 @@ def run_axes_one(
             relay_args.append("--no-impairment")
         relays[a] = children.start(f"relay {a}", relay_args, run.path("relay.err"))
         addrs[a] = _read_address(f"relay {a}", relays[a], run.path("relay.err"), 30.0)
-    start_at = time.monotonic() + lead * max(1.0, len(axes) / 2)
+    start_at = time.monotonic() + lead
     locals_: dict[str, subprocess.Popen[str]] = {}
     for i, a in enumerate(axes):
         run = runs[a]
