@@ -90,6 +90,9 @@ def run_axes_one(
     write_key(key_file)
     common = ["--scenario", scenario, "--time-scale", f"{time_scale:g}"]
     rt = ["--rt-priority", str(rt_priority)]
+    # The locals one above the remote: the remote, answering two plants, never holds a core
+    # an actuation is due on (at one priority SCHED_FIFO does not preempt).
+    rt_local = ["--rt-priority", str(rt_priority + 1 if 0 < rt_priority < 99 else rt_priority)]
     keyed = ["--key-file", str(key_file)]
     remote = children.start(
         "remote",
@@ -121,7 +124,7 @@ def run_axes_one(
     for i, a in enumerate(axes):
         run = runs[a]
         args = [
-            "local", *common, *rt, *keyed, "--strategy", strategy, "--remote", addrs[a],
+            "local", *common, *rt_local, *keyed, "--strategy", strategy, "--remote", addrs[a],
             "--axis", a, "--plant-id", str(AXIS_PLANT_IDS[a]), "--start-at", f"{start_at:.6f}",
             "--duration", f"{duration:g}", "--seed", str(seed + i),
             "--log", str(run.path("log.csv")), "--stats", str(run.path("local.json")),
