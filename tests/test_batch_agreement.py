@@ -211,6 +211,9 @@ def scenario_doc(c: Chooser) -> dict[str, Any]:
     doc["reference"] = _reference(c, "reference", duration)
     if _maybe(c, "reference_y"):
         doc["reference_y"] = _reference(c, "reference_y", duration)
+        if _maybe(c, "axes"):
+            doc["axes"] = {}
+            _set(c, doc["axes"], "network", "axes network", ("independent", "shared"))
     _sensing(c, doc)
     if _maybe(c, "choices"):
         doc["choices"] = {"note": "what the paper leaves open"}

@@ -63,8 +63,9 @@ def write_report(path: Path, summary: dict[str, Any], table: str) -> None:
             f"# Figure 12 over UDP: scenario {summary['scenario']}",
             "",
             f"{summary['duration']:g} s of scenario time at time scale "
-            f"{summary['time_scale']:g}, SCHED_FIFO priority {summary['rt_priority']}; one "
-            f"remote serving both axes, one relay and one local per axis on one clock; "
+            f"{summary['time_scale']:g}, SCHED_FIFO priority {summary['rt_priority']} (remote) "
+            f"and {summary['rt_priority_local']} (locals); one remote serving both axes, one "
+            f"relay and one local per axis on one clock; "
             f"network of the axes: {net} (seeds {seeds}).",
             "",
             "| over UDP (this run) | simulated (the same scenario, duration and seed) |",
@@ -111,7 +112,7 @@ def run_axes(args: Any, sc: Any, strategies: list[str], prio: int) -> int:
     from tqdm import tqdm
 
     from dualrate.runtime.experiment import ChildError
-    from dualrate.runtime.experiment_axes import run_axes_experiment
+    from dualrate.runtime.experiment_axes import local_priority, run_axes_experiment
 
     if args.dashboard is not None:
         raise InputError("--dashboard", "dashboard", "not with a two-axis scenario")
@@ -136,6 +137,7 @@ def run_axes(args: Any, sc: Any, strategies: list[str], prio: int) -> int:
         duration=args.duration,
         time_scale=args.time_scale,
         rt_priority=prio,
+        rt_priority_local=local_priority(prio),
         metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the local's actuations",
     )
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

@@ -75,6 +75,12 @@ def register(sub: Any) -> None:
         "--duration", type=float, default=None, metavar="S", help="stop after S wall-clock s"
     )
     p.add_argument("--max-flows", type=int, default=64, help="most locals served (default 64)")
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        help="SCHED_FIFO priority 1-99 for the loop (default 0: normal scheduling)",
+    )
     p.set_defaults(func=run)
 
 
@@ -115,6 +121,8 @@ def _check_options(args: argparse.Namespace) -> None:
         raise InputError("--duration", "S", "must be positive")
     if args.max_flows < 1:
         raise InputError("--max-flows", "N", "must be at least 1")
+    if not 0 <= args.rt_priority <= 99:
+        raise InputError("--rt-priority", "priority", "must be in 0..99")
     if args.loss_model == "gilbert-elliott" and args.ge is None:
         raise InputError("--ge", "ge", "--loss-model gilbert-elliott needs --ge p,r[,h[,k]]")
     if args.ge is not None and args.loss_model != "gilbert-elliott":
@@ -193,10 +201,13 @@ def run(args: argparse.Namespace) -> int:
         f"{remote[0]}:{remote[1]} ({mode}, seed {seed}, time scale {args.time_scale:g})",
         flush=True,
     )
+    from dualrate.runtime.realtime import enter_realtime
+
+    sched = enter_realtime(args.rt_priority) if args.rt_priority else "normal"
     try:
         relay.run(args.duration)
     finally:
-        stats = relay.stats()
+        stats = dict(relay.stats(), scheduler=sched)
         relay.close()
         if log is not None:
             log.close()

@@ -65,6 +65,17 @@ def relay_seeds(axes: Sequence[str], seed: int, network: str) -> dict[str, int]:
     return {a: seed if network == "shared" else seed + i for i, a in enumerate(axes)}
 
 
+def local_priority(rt_priority: int) -> int:
+    """The locals' SCHED_FIFO priority: one above the remote's, so that the remote, answering
+    two plants, never holds a core an actuation is due on (SCHED_FIFO does not preempt at
+    one priority); 0 (normal scheduling) stays 0.
+
+    >>> local_priority(10), local_priority(0)
+    (11, 0)
+    """
+    return rt_priority + 1 if 0 < rt_priority < 99 else rt_priority
+
+
 def run_axes_one(
     children: Children,
     strategy: str,
@@ -90,9 +101,7 @@ def run_axes_one(
     write_key(key_file)
     common = ["--scenario", scenario, "--time-scale", f"{time_scale:g}"]
     rt = ["--rt-priority", str(rt_priority)]
-    # The locals one above the remote: the remote, answering two plants, never holds a core
-    # an actuation is due on (at one priority SCHED_FIFO does not preempt).
-    rt_local = ["--rt-priority", str(rt_priority + 1 if 0 < rt_priority < 99 else rt_priority)]
+    rt_local = ["--rt-priority", str(local_priority(rt_priority))]
     keyed = ["--key-file", str(key_file)]
     remote = children.start(
         "remote",
@@ -111,7 +120,7 @@ def run_axes_one(
         run = runs[a] = Run(strategy, folder / a)
         run.folder.mkdir(exist_ok=True)
         relay_args = [
-            "relay", *common, "--listen", "127.0.0.1:0", "--to", remote_addr,
+            "relay", *common, *rt, "--listen", "127.0.0.1:0", "--to", remote_addr,
             "--seed", str(seeds[a]), "--log", str(run.path("relay.jsonl")),
             "--stats", str(run.path("relay.json")),
         ]  # fmt: skip
