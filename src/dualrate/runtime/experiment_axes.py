@@ -10,8 +10,8 @@ their periods begin at the same instants. The relay of axis ``i`` (0 for X, 1 fo
 losses and delays on both axes, as one packet per period would see) and ``seed + i`` when they
 are independent (the seeds a single relay would give its flows 0 and 1); the sensor of axis
 ``i`` always draws from ``seed + i``. With SCHED_FIFO the remote and the relays run at
-``rt_priority`` and the locals one above (:func:`local_priority`). The pieces are :mod:`dualrate.runtime.experiment`'s:
-:class:`~dualrate.runtime.experiment.Children`, :class:`~dualrate.runtime.experiment.Run` (one
+``rt_priority`` and the locals one above (:func:`local_priority`). The pieces are
+:mod:`dualrate.runtime.experiment`'s: :class:`~dualrate.runtime.experiment.Children`, :class:`~dualrate.runtime.experiment.Run` (one
 per axis, ``DIR/<strategy>/<axis>/``), :func:`~dualrate.runtime.experiment.load_result` and
 :func:`~dualrate.runtime.experiment.figures`.
 
