@@ -11,9 +11,9 @@ losses and delays on both axes, as one packet per period would see) and ``seed +
 are independent (the seeds a single relay would give its flows 0 and 1); the sensor of axis
 ``i`` always draws from ``seed + i``. With SCHED_FIFO the remote and the relays run at
 ``rt_priority`` and the locals one above (:func:`local_priority`). The pieces are
-:mod:`dualrate.runtime.experiment`'s: :class:`~dualrate.runtime.experiment.Children`, :class:`~dualrate.runtime.experiment.Run` (one
-per axis, ``DIR/<strategy>/<axis>/``), :func:`~dualrate.runtime.experiment.load_result` and
-:func:`~dualrate.runtime.experiment.figures`.
+:mod:`dualrate.runtime.experiment`'s: :class:`~dualrate.runtime.experiment.Children`,
+:class:`~dualrate.runtime.experiment.Run` (one per axis, ``DIR/<strategy>/<axis>/``),
+:func:`~dualrate.runtime.experiment.load_result` and :func:`~dualrate.runtime.experiment.figures`.
 
 :func:`summarise_axes` gives E, O, J1, J2 per axis and strategy (as the one-axis experiment,
 :func:`dualrate.summary.summarise` on the output at the basic period) and the **path error**:
