@@ -7,16 +7,24 @@ rates in and out, the losses, the remote's compute time per packet, and the achi
 as a ratio of the target rate.
 
     python benchmarks/remote_capacity.py [--plants 2000] [--senders 2] [--seconds 10]
-        [--sensing state|output]
+        [--sensing state|output] [--workers 1]
 
 Loss at the remote = measurements sent that the remote never read, or read in time and did
 not answer at once (an answer built from the measurement, ``measured`` flag set). A
 measurement that a sender sent later than the remote's waiting time is counted apart
 (stale): the remote has already sent that period's estimated packet. ``--rt-priority P``
-runs the remote under SCHED_FIFO at P and the senders at P - 5. ``--sensing output`` runs the
-``experiment`` scenario with ``[sensor] measures = "output"`` and a Kalman filter: the
-measurements carry a position and three applied pieces, and the remote runs each plant's
-estimator.
+runs the remote under SCHED_FIFO at P and the senders at P - 5. The scenario is ``experiment``
+with ``[sensor] measures`` set by ``--sensing``: ``state`` (default) sends the state,
+``output`` (the scenario's own, with its Kalman filter) a position and three applied
+pieces, and the remote runs each plant's estimator.
+
+CPU per answered measurement: the user + system time of the remote's processes (the
+command and its workers, ``/proc/PID/stat``, the process's own CPU clock) over the load
+(from the first send to the last), divided by the answers built from a measurement. The
+share answered within the period: answers that reached their sender less than ``NT`` after
+it sent the measurement, over the measurements sent. ``--workers N`` runs
+``dualrate remote --workers N`` (1: the option is not passed, so that the benchmark also
+runs an older remote).
 """
 
 from __future__ import annotations
@@ -24,6 +32,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing as mp
+import os
 import select
 import socket
 import subprocess
@@ -65,23 +74,30 @@ def sender(
     # plant i of this sender sends at start + (k + phase_i) NT
     phases = [((i * 2 + index) / (2 * n)) % 1.0 for i in range(n)]
     order = sorted(range(n), key=lambda i: phases[i])
-    sent = measured = estimated = 0
+    sent = measured = estimated = in_period = 0
     late_send = 0.0
     seq = 0
+    sent_at: dict[tuple[int, int], float] = {}
+    latencies: list[float] = []
 
     def drain() -> None:
-        nonlocal measured, estimated
+        nonlocal measured, estimated, in_period
         while True:
             try:
                 data = sock.recv(MAX_SIZE + 1)
             except (BlockingIOError, ConnectionRefusedError):
                 return
+            now = time.monotonic()
             try:
                 d = rx.accept(data)
             except Rejected:
                 continue
             if d.measured:
                 measured += 1
+                t0 = sent_at.pop((d.plant_id, d.k), None)
+                if t0 is not None:
+                    latencies.append(now - t0)
+                    in_period += now - t0 < NT
             else:
                 estimated += 1
 
@@ -111,6 +127,7 @@ def sender(
             try:
                 sock.send(encode(d, key))
                 sent += 1
+                sent_at[(plant_ids[i], k)] = d.sent_at
             except BlockingIOError:
                 pass
     end = time.monotonic() + 0.5
@@ -123,16 +140,35 @@ def sender(
             "sent": sent,
             "measured": measured,
             "estimated": estimated,
+            "in_period": in_period,
+            "latencies": latencies,
             "max_send_late_ms": late_send * 1e3,
         }
     )
 
 
-def output_scenario() -> str:
-    """The ``experiment`` scenario's text with output sensing and a Kalman filter."""
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of ``pid`` and its live descendants (``/proc``), seconds."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total = 0.0
+    todo = [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick
+            for task in Path(f"/proc/{p}/task").iterdir():
+                kids = (task / "children").read_text().split()
+                todo.extend(int(c) for c in kids)
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+    return total
+
+
+def scenario_text(sensing: str) -> str:
+    """The ``experiment`` scenario's text with ``[sensor] measures = sensing``."""
     text = (resources.files("dualrate.scenarios") / "experiment.toml").read_text()
-    extra = '[sensor]\nmeasures = "output"\nquantum = 1e-5\n\n[estimator]\nkind = "kalman"\n\n'
-    return text.replace("\n[choices]\n", "\n" + extra + "[choices]\n", 1)
+    return text.replace('measures = "output"', f'measures = "{sensing}"', 1)
 
 
 def main() -> int:
@@ -143,14 +179,13 @@ def main() -> int:
     ap.add_argument("--NT", type=float, default=0.2)
     ap.add_argument("--rt-priority", type=int, default=0)
     ap.add_argument("--sensing", choices=("state", "output"), default="state")
+    ap.add_argument("--workers", type=int, default=1)
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="dualrate-capacity-"))
     key_file = tmp / "link.key"
     write_key(key_file)
-    scenario = "experiment"
-    if args.sensing == "output":
-        scenario = str(tmp / "output.toml")
-        Path(scenario).write_text(output_scenario())
+    scenario = str(tmp / "scenario.toml")
+    Path(scenario).write_text(scenario_text(args.sensing))
     stats = tmp / "remote.json"
     remote = subprocess.Popen(
         [
@@ -172,6 +207,7 @@ def main() -> int:
             str(args.rt_priority),
             "--max-wall",
             str(args.seconds + 120),
+            *(("--workers", str(args.workers)) if args.workers != 1 else ()),
         ],
         stdout=subprocess.PIPE,
         text=True,
@@ -195,6 +231,10 @@ def main() -> int:
         ]
         for p in procs:
             p.start()
+        time.sleep(max(0.0, start - time.monotonic()))
+        cpu0 = cpu_seconds(remote.pid)
+        time.sleep(max(0.0, start + int(args.seconds / args.NT) * args.NT - time.monotonic()))
+        cpu1 = cpu_seconds(remote.pid)
         res = [q.get(timeout=args.seconds + 60) for _ in procs]
         for p in procs:
             p.join(10)
@@ -226,6 +266,23 @@ def main() -> int:
         f"remote compute per packet ms: p50 {st['compute_ms']['p50']}, "
         f"p99 {st['compute_ms']['p99']}, max {st['compute_ms']['max']}"
     )
+    in_period = sum(r["in_period"] for r in res)
+    lat = sorted(v for r in res for v in r["latencies"])
+    p50 = lat[len(lat) // 2] * 1e3 if lat else float("nan")
+    p99 = lat[int(0.99 * (len(lat) - 1))] * 1e3 if lat else float("nan")
+    print(f"answered within NT      {in_period:10d}  ({in_period / max(sent, 1):.4%} of sent)")
+    print(f"answer latency ms: p50 {p50:.3f}, p99 {p99:.3f}")
+    cpu = cpu1 - cpu0
+    print(
+        f"remote CPU over the load {cpu:8.3f} s: {cpu / max(measured, 1) * 1e6:.2f} us per "
+        f"answered measurement ({cpu / dur:.1%} of one core), load average "
+        f"{os.getloadavg()[0]:.2f}"
+    )
+    for w in st.get("workers", []):
+        print(
+            f"  worker pid {w['pid']}: recv_lr {w['packets']['recv_lr']}, "
+            f"sent_rl {w['packets']['sent_rl']}, cpu {w['cpu_s']} s"
+        )
     print(f"sender max lateness ms: {max(r['max_send_late_ms'] for r in res):.2f}")
     print(f"achieved / target rate: {measured / dur / target:.4f}")
     return 0

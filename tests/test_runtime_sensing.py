@@ -151,9 +151,11 @@ def test_the_remote_runs_one_estimator_per_plant() -> None:
             remote.receive_datagram(P.encode(m, KEY), ("local", pid), now=0.2 * k)
             ((data, _),) = remote.datagrams_to_send(0.2 * k)
             want = alone[pid].on_measurement(Measurement(k=k, y=y, x=(), applied=applied))
-            assert_allclose(P.decode(data, KEY).u_pi, want.u_pi, rtol=0, atol=0)
-    estimators = [st.ctrl.estimator for st in remote.plants.values()]
-    assert len(estimators) == 2 and estimators[0] is not estimators[1]
+            # the remote's estimator runs on arrays (one formula for the period's input):
+            # equal to rounding, c.a.u.
+            assert_allclose(P.decode(data, KEY).u_pi, want.u_pi, rtol=0, atol=1e-12)
+    rows = [st.row for st in remote.plants.values()]
+    assert len(rows) == 2 and rows[0] != rows[1]
 
 
 def test_a_measurement_without_what_the_remote_needs_is_refused_as_sensing() -> None:

@@ -1,13 +1,16 @@
 """The remote side as a sans-I/O session: many plants, each keyed by plant id and session.
 
 :class:`RemoteSession` answers each measurement at once, to the address it came from, with
-the control packet of that plant's :class:`~dualrate.nodes.RemoteController` (slow PI +
-prediction stage + packet generator). When a plant's measurement of period k has not
-arrived within the waiting time ``tau^lr_max`` after its expected arrival, the session's
-timer fires (:meth:`~RemoteSession.handle_timer`) and that plant gets the packet built from
-its estimates (``on_timeout``). It takes ``(datagram, addr, now)`` and hands back the
-datagrams to send with their addresses (:meth:`~RemoteSession.datagrams_to_send`) and its
-next deadline (:meth:`~RemoteSession.get_timer`); it never reads a clock, sleeps or touches
+the control packet of that plant's remote controller (slow PI + prediction stage + packet
+generator), a row of a :class:`~dualrate.runtime.remote_table.ControllerTable`. The
+datagrams read together (:meth:`~RemoteSession.receive_datagrams`) are answered as one
+batch. When a plant's measurement of period k has not arrived within the waiting time
+``tau^lr_max`` after its expected arrival, the session's timer fires
+(:meth:`~RemoteSession.handle_timer`, a batch of expiries) and that plant gets the packet
+built from its estimates (``on_timeout``). It takes datagrams, their addresses and ``now``,
+and hands back the datagrams to send with their addresses
+(:meth:`~RemoteSession.datagrams_to_send`) and its next deadline
+(:meth:`~RemoteSession.get_timer`); it never reads a clock, sleeps or touches
 a socket. The socket adapter is :class:`~dualrate.runtime.remote.RemoteServer`.
 
 Expected arrival: the remote does not share the local's clock; it learns each plant's
@@ -23,9 +26,7 @@ window, the applied pieces' ``n`` below ``L N``); a measurement after its waitin
 refused as ``late``, and one that does not carry what this remote's controller needs (the
 sensed state of the model's order, or with output sensing the applied pieces) as
 ``sensing``. A plant's new session (its local restarted) replaces the old session's
-controller. Each plant's controller is built by :meth:`RemoteController.for_system
-<dualrate.nodes.RemoteController.for_system>`, so with output sensing it runs its own state
-estimator; the prediction stage's matrices are shared.
+controller. The estimator's and prediction stage's matrices are computed once.
 
 Examples
 --------
@@ -48,15 +49,16 @@ from __future__ import annotations
 import heapq
 import math
 from collections import Counter, deque
-from dataclasses import dataclass, field, replace
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from dualrate.config import ControllerConfig
-from dualrate.messages import ControlPacket, Measurement
-from dualrate.nodes import RemoteController
-from dualrate.prediction import Predictor
 from dualrate.runtime.blackchannel import BlackChannel, Rejected
 from dualrate.runtime.protocol import MEASUREMENT, Datagram, encode
+from dualrate.runtime.remote_table import ControllerTable
 from dualrate.strategies import Strategy
 from dualrate.system import System
 
@@ -72,15 +74,18 @@ EXPIRE_S = 30.0
 SWEEP_S = 1.0
 """Seconds between two looks for silent plants."""
 
+TIMER_BATCH = 1024
+"""Expired waiting times answered by one :meth:`RemoteSession.handle_timer`, at most."""
+
 PlantKey = tuple[int, int]
 """``(plant_id, session)`` of one local."""
 
 
 @dataclass
 class PlantState:
-    """One plant's controller and counters at the remote."""
+    """One plant's controller (its row of the session's table) and counters at the remote."""
 
-    ctrl: RemoteController
+    row: int
     addr: Any
     next_k: int
     offsets: deque[float] = field(default_factory=lambda: deque(maxlen=16))
@@ -168,12 +173,11 @@ class RemoteSession:
         self.counts: Counter[str] = Counter()
         self._heap: list[tuple[float, int, PlantKey, int]] = []
         self._n = 0
-        self._outbox: list[tuple[Datagram, Any]] = []
+        self._outbox: list[tuple[int, int, int, tuple[float, ...], bool, Any]] = []
         self._next_sweep: float | None = None
-        self._predictor = (
-            Predictor(config, system.model, strategy.kind) if strategy.prediction else None
-        )
-        self._estimates = system.new_estimator(strategy.prediction) is not None
+        self.table = ControllerTable(system, strategy)
+        self._estimates = self.table.estimator is not None
+        self._retired: list[int] = []
 
     # -- time ------------------------------------------------------------------------------
     def get_timer(self) -> float | None:
@@ -181,50 +185,85 @@ class RemoteSession:
         return self._heap[0][0] if self._heap else None
 
     def handle_timer(self, now: float) -> None:
-        """The earliest waiting time expired (:meth:`get_timer` ``<= now``): send its plant
-        the estimated packet. One expiry per call, so that the adapter can go back to its
-        socket between them."""
+        """Waiting times expired (:meth:`get_timer` ``<= now``): send each plant its
+        estimated packet, as one batch of at most :data:`TIMER_BATCH` (one per plant), so
+        that the adapter can go back to its socket between them."""
         self._sweep(now)
-        if not self._heap or self._heap[0][0] > now:
-            return
-        _, _, key, k = heapq.heappop(self._heap)
-        st = self.plants.get(key)
-        if st is None or st.next_k != k:
-            return
-        st.timeouts += 1
-        self.counts["timeouts"] += 1
-        pkt = st.ctrl.on_timeout(k)
-        if pkt is not None:
-            self._queue(st, pkt, key)
-            self.counts["applied_predicted"] += 1
-        else:
-            self.counts["applied_fallback"] += 1
-        st.next_k = k + 1
-        st.silent += 1
-        if st.silent < SILENT_PERIODS:
-            self._schedule(st, key, k + 1)
+        items: list[tuple[PlantState, PlantKey, int]] = []
+        rows: set[int] = set()
+        heap = self._heap
+        while heap and heap[0][0] <= now and len(items) < TIMER_BATCH:
+            key, k = heap[0][2], heap[0][3]
+            st = self.plants.get(key)
+            if st is not None and st.row in rows:
+                break  # its next period: in the next batch
+            heapq.heappop(heap)
+            if st is None or st.next_k != k:
+                continue
+            rows.add(st.row)
+            items.append((st, key, k))
+        if items:
+            sending, u_pi = self.table.on_timeouts(
+                np.array([st.row for st, _, _ in items]), np.array([k for _, _, k in items])
+            )
+            for (st, key, k), send, u in zip(items, sending.tolist(), u_pi.tolist(), strict=True):
+                st.timeouts += 1
+                self.counts["timeouts"] += 1
+                if send:
+                    self._queue(st, key, k, tuple(u), measured=False)
+                    self.counts["applied_predicted"] += 1
+                else:
+                    self.counts["applied_fallback"] += 1
+                st.next_k = k + 1
+                st.silent += 1
+                if st.silent < SILENT_PERIODS:
+                    self._schedule(st, key, k + 1)
+        self._release()
 
     # -- datagrams -------------------------------------------------------------------------
     def receive_datagram(self, data: bytes, addr: Any, now: float) -> None:
-        """A datagram arrived from ``addr`` at ``now`` (session time)."""
+        """A datagram arrived from ``addr`` at ``now`` (session time): a batch of one."""
+        self.receive_datagrams(((data, addr),), now)
+
+    def receive_datagrams(self, batch: Sequence[tuple[bytes, Any]], now: float) -> None:
+        """The datagrams ``(data, addr)`` read together by ``now`` (session time), in their
+        order of arrival: each is admitted in turn, then every admitted measurement is
+        answered by one call of the table (a plant's second measurement by a second)."""
         self._sweep(now)
+        work = [w for data, addr in batch if (w := self._admit(data, addr, now)) is not None]
+        while work:
+            rows: set[int] = set()
+            n = 0
+            while n < len(work) and work[n][0].row not in rows:
+                rows.add(work[n][0].row)
+                n += 1
+            self._answer(work[:n])
+            work = work[n:]
+        self._release()
+
+    def _admit(
+        self, data: bytes, addr: Any, now: float
+    ) -> tuple[PlantState, PlantKey, int, Datagram] | None:
+        """One datagram through the black channel and the plant's books: what to answer."""
         try:
             d = self.channel.accept(data)
         except Rejected:
-            return
+            return None
         if not self._fits(d):
             self.channel.revoke("sensing")
-            return
+            return None
         key = (d.plant_id, d.session)
         st = self.plants.get(key)
         if st is None:
             # A new session of this plant (the local restarted): the black channel now
             # refuses the old one, so its controller is dropped too.
             for old in [x for x in self.plants if x[0] == d.plant_id]:
-                del self.plants[old]
+                self._forget(old)
                 self.counts["replaced"] += 1
         if st is None or d.k - st.next_k > CATCH_UP_MAX:
-            st = PlantState(self._controller(d.plant_id, d.k), addr, d.k)
+            if st is not None:
+                self._forget(key)
+            st = PlantState(self.table.add(d.k), addr, d.k)
             self.plants[key] = st
             self.counts["sessions"] += 1
         st.addr, st.last_seen = addr, now
@@ -235,24 +274,48 @@ class RemoteSession:
             st.stale += 1
             self.counts["stale_lr"] += 1
             self.channel.revoke("late")
-            return
-        for kk in range(st.next_k, d.k):  # periods whose timeout has not fired yet
-            st.ctrl.on_timeout(kk)
-        pkt = st.ctrl.on_measurement(
-            Measurement(
-                k=d.k, y=d.y, x=d.x, u_last=d.u_last, plant_id=d.plant_id, applied=d.applied
-            )
-        )
-        self._queue(st, pkt, key)
+            return None
+        first = st.next_k
         self.counts["applied_actual"] += 1
         st.next_k, st.silent = d.k + 1, 0
         st.offsets.append(now - d.k * self.period)
         self._schedule(st, key, d.k + 1)
+        return st, key, first, d
+
+    def _answer(self, work: list[tuple[PlantState, PlantKey, int, Datagram]]) -> None:
+        """Answer measurements of distinct plants, after the periods before each whose
+        timeout has not fired yet (their estimates, not sent)."""
+        table = self.table
+        rows = np.array([w[0].row for w in work])
+        k = np.array([w[3].k for w in work])
+        behind = k - np.array([w[2] for w in work])
+        while (late := behind > 0).any():
+            table.on_timeouts(rows[late], k[late] - behind[late])
+            behind[late] -= 1
+        ds = [w[3] for w in work]
+        y = np.array([d.y for d in ds])
+        x = np.array([d.x for d in ds]) if table.predictor else np.zeros((len(ds), 0))
+        applied = table.applied([d.applied for d in ds]) if table.estimator else None
+        u_pi = table.on_measurements(rows, k, y, x, np.array([d.u_last for d in ds]), applied)
+        for (st, key, _, d), u in zip(work, u_pi.tolist(), strict=True):
+            self._queue(st, key, d.k, tuple(u), measured=True)
 
     def datagrams_to_send(self, now: float) -> list[tuple[bytes, Any]]:
         """The queued control packets with their addresses, encoded with ``sent_at = now``;
         the queue is emptied."""
-        out = [(encode(replace(d, sent_at=now), self.key), addr) for d, addr in self._outbox]
+        sid, key = self.session_id, self.key
+        out = [
+            (
+                encode(
+                    Datagram.control(
+                        plant_id=p, session=sid, seq=q, k=k, sent_at=now, u_pi=u, measured=m
+                    ),
+                    key,
+                ),
+                addr,
+            )
+            for p, q, k, u, m, addr in self._outbox
+        ]
         self._outbox.clear()
         return out
 
@@ -263,29 +326,24 @@ class RemoteSession:
         prediction stage; the PI alone needs the output only."""
         if self._estimates:
             return bool(d.applied)
-        return self._predictor is None or len(d.x) == self.system.model.order
+        return self.table.predictor is None or len(d.x) == self.system.model.order
 
-    def _controller(self, plant_id: int, k_first: int) -> RemoteController:
-        c = RemoteController.for_system(
-            self.system, self.strategy, plant_id=plant_id, predictor=self._predictor
-        )
-        c.start_at_rest(k_first)  # the loop is at rest before its first period
-        return c
-
-    def _queue(self, st: PlantState, pkt: ControlPacket, key: PlantKey) -> None:
-        d = Datagram.control(
-            plant_id=key[0],
-            session=self.session_id,
-            seq=st.seq,
-            k=pkt.k,
-            sent_at=0.0,
-            u_pi=pkt.u_pi,
-            measured=pkt.measured,
-        )
+    def _queue(
+        self, st: PlantState, key: PlantKey, k: int, u_pi: tuple[float, ...], measured: bool
+    ) -> None:
+        self._outbox.append((key[0], st.seq, k, u_pi, measured, st.addr))
         st.seq = (st.seq + 1) & 0xFFFFFFFF
         st.sent_rl += 1
         self.counts["sent_rl"] += 1
-        self._outbox.append((d, st.addr))
+
+    def _forget(self, key: PlantKey) -> None:
+        """Drop a plant; its row is released once the current batch is answered."""
+        self._retired.append(self.plants.pop(key).row)
+
+    def _release(self) -> None:
+        for row in self._retired:
+            self.table.release(row)
+        self._retired.clear()
 
     def _schedule(self, st: PlantState, key: PlantKey, k: int) -> None:
         self._n += 1
@@ -298,7 +356,7 @@ class RemoteSession:
         if now < self._next_sweep:
             return
         for key in [k for k, st in self.plants.items() if now - st.last_seen > EXPIRE_S]:
-            del self.plants[key]
+            self._forget(key)
             self.counts["expired"] += 1
         self._next_sweep = now + SWEEP_S
 
