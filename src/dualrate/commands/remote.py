@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import socket
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from dualrate.errors import InputError
 from dualrate.runtime.keys import add_key_arguments, key_from_args
 from dualrate.strategies import STRATEGIES, get
+
+if TYPE_CHECKING:
+    from dualrate.runtime.remote import RemoteServer
 
 
 def register(sub: Any) -> None:
@@ -41,6 +46,13 @@ def register(sub: Any) -> None:
         "--max-wall", type=float, default=3600.0, help="stop after this many wall s (default 3600)"
     )
     p.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="processes, each on its own socket bound with SO_REUSEPORT to --listen: the "
+        "kernel spreads the plants over them by their address (default 1)",
+    )
+    p.add_argument(
         "--rt-priority",
         type=int,
         default=0,
@@ -51,10 +63,11 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dualrate.runtime.blackchannel import new_session
-    from dualrate.runtime.netaddr import bind_udp, parse_addr
+    from dualrate.runtime.netaddr import parse_addr
     from dualrate.runtime.realtime import enter_realtime
     from dualrate.runtime.remote import RemoteServer
     from dualrate.runtime.remote_session import RemoteSession, default_wait_lr
+    from dualrate.runtime.remote_workers import bind_group, run_workers
     from dualrate.runtime.signals import StopFlag
     from dualrate.scenarios import load_scenario
 
@@ -70,30 +83,43 @@ def run(args: argparse.Namespace) -> int:
     key = key_from_args(args)
     if not 0 <= args.rt_priority <= 99:
         raise InputError("--rt-priority", "priority", "must be in 0..99")
-    sock = bind_udp(parse_addr(args.listen, "--listen"), "--listen")
+    if args.workers < 1:
+        raise InputError("--workers", "workers", "must be at least 1")
+    socks = bind_group(parse_addr(args.listen, "--listen"), args.workers, "--listen")
     stop = StopFlag().install()
     sched = enter_realtime(args.rt_priority)
-    session = RemoteSession(
-        sc.system(),
-        strategy,
-        key,
-        wait_lr=wait,
-        session_id=new_session(),
-        time_scale=args.time_scale,
-    )
-    server = RemoteServer(session, sock)
-    host, port = sock.getsockname()
+    system = sc.system()
+
+    def serve(sock: socket.socket, stop: Callable[[], bool]) -> RemoteServer:
+        session = RemoteSession(
+            system,
+            strategy,
+            key,
+            wait_lr=wait,
+            session_id=new_session(),
+            time_scale=args.time_scale,
+        )
+        server = RemoteServer(session, sock)
+        try:
+            server.run(stop, max_wall=args.max_wall)
+        finally:
+            sock.close()
+        return server
+
+    host, port = socks[0].getsockname()
     print(f"dualrate remote: listening on {host}:{port}", flush=True)
     if key is None:
         print("dualrate remote: --insecure: packets are NOT authenticated", file=sys.stderr)
+    stats: dict[str, Any] = {}
     try:
-        server.run(stop, max_wall=args.max_wall)
+        if args.workers == 1:
+            stats = serve(socks[0], stop).stats()
+        else:
+            stats = run_workers(socks, serve, stop)
     finally:
-        sock.close()
         if args.stats:
-            stats = dict(server.stats(), scheduler=sched)
-            Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n")
-    st = server.stats()["packets"]
+            Path(args.stats).write_text(json.dumps(dict(stats, scheduler=sched), indent=2) + "\n")
+    st = stats.get("packets", {"recv_lr": 0, "sent_rl": 0})
     print(
         f"dualrate remote: {st['recv_lr']} measurements in, {st['sent_rl']} control packets out",
         file=sys.stderr,

@@ -31,10 +31,14 @@ def parse_addr(text: str, option: str) -> tuple[str, int]:
     return str(infos[0][4][0]), port
 
 
-def bind_udp(addr: tuple[str, int], option: str) -> socket.socket:
-    """A UDP socket bound to ``addr``; :class:`InputError` if the port is in use."""
+def bind_udp(addr: tuple[str, int], option: str, *, reuse_port: bool = False) -> socket.socket:
+    """A UDP socket bound to ``addr``; :class:`InputError` if the port is in use.
+    ``reuse_port``: bound with ``SO_REUSEPORT``, so that sockets of several processes
+    share the port (the kernel spreads the datagrams over them)."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     _big_buffers(sock)
+    if reuse_port:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEPORT, 1)
     try:
         sock.bind(addr)
     except OSError as exc:

@@ -2,9 +2,16 @@
 on one UDP socket and the monotonic clock.
 
 :class:`RemoteServer` only reads, calls, sends and sleeps: it waits on the socket until the
-session's next deadline (``select``), hands every datagram to the session with its sender's
-address and the monotonic time, sends what the session returns, and on an expired deadline
-calls the session's timer. It measures the session's compute time per packet.
+session's next deadline (``select``), reads every datagram waiting in the socket (until it
+would block, at most :data:`READS` at a time), hands them to the session as one batch with
+their senders' addresses and the monotonic time, sends what the session returns, and on an
+expired deadline calls the session's timer.
+
+Compute time per packet (``compute_ms``): the time of a batch, from the session's call to
+the last datagram sent, divided by the datagrams in it, counted once per datagram (a batch
+of ``n`` gives ``n`` samples of its time over ``n``); ``compute_timeout_ms`` the same per
+estimated packet. ``cpu_s`` is the process's own CPU time (user + system) since the server
+started, ``batches`` the batches' count and mean size.
 """
 
 from __future__ import annotations
@@ -26,8 +33,10 @@ from dualrate.runtime.stats import percentiles_ms
 MAX_SAMPLES = 2_000_000
 """Compute-time samples kept for the statistics."""
 
-_READS = 512  # datagrams read per wake-up, at most
-_TIMERS = 64  # expired waiting times handled per wake-up, at most
+READS = 4096
+"""Datagrams read per wake-up, at most: then the expired waiting times have their turn."""
+
+_TIMERS = 4  # batches of expired waiting times handled per wake-up, at most
 
 
 class RemoteServer:
@@ -47,19 +56,25 @@ class RemoteServer:
         self.compute = array("d")
         self.compute_timeout = array("d")
         self.errors: Counter[str] = Counter()
+        self.batches = self.read = 0
         self._started = time.monotonic()
+        self._cpu0 = time.process_time()
 
-    def _send(self, now: float) -> None:
-        for data, addr in self.session.datagrams_to_send(now):
+    def _send(self, now: float) -> int:
+        """Send what the session returns; returns how many datagrams."""
+        out = self.session.datagrams_to_send(now)
+        for data, addr in out:
             try:
                 self.sock.sendto(data, addr)
             except OSError:
                 self.errors["send_errors"] += 1
+        return len(out)
 
     def run(self, stop: Callable[[], bool], max_wall: float = math.inf) -> None:
         """Serve until ``stop()`` is true (checked at least every 0.2 s) or ``max_wall`` s."""
         sock, session = self.sock, self.session
         sock.setblocking(False)
+        recv = sock.recvfrom
         mono, perf = time.monotonic, time.perf_counter
         end = mono() + max_wall
         while not stop():
@@ -70,20 +85,25 @@ class RemoteServer:
             timeout = 0.2 if timer is None else min(0.2, max(0.0, timer - now))
             ready, _, _ = select.select([sock], [], [], timeout)
             if ready:
-                for _ in range(_READS):
+                batch = []
+                for _ in range(READS):
                     try:
-                        data, addr = sock.recvfrom(MAX_SIZE + 1)
+                        batch.append(recv(MAX_SIZE + 1))
                     except BlockingIOError:
                         break
                     except OSError:
                         self.errors["recv_errors"] += 1
                         break
+                if batch:
                     t0 = perf()
                     now = mono()
-                    session.receive_datagram(data, addr, now)
+                    session.receive_datagrams(batch, now)
                     self._send(now)
+                    self.batches += 1
+                    self.read += len(batch)
                     if len(self.compute) < MAX_SAMPLES:
-                        self.compute.append(perf() - t0)
+                        n = len(batch)
+                        self.compute.extend([(perf() - t0) / n] * n)
             now = mono()
             # A bounded batch of expired waits, then back to the socket: measurements that
             # are already queued must not be declared lost because the server is busy.
@@ -93,9 +113,9 @@ class RemoteServer:
                     break
                 t0 = perf()
                 session.handle_timer(now)
-                self._send(now)
-                if len(self.compute_timeout) < MAX_SAMPLES:
-                    self.compute_timeout.append(perf() - t0)
+                n = self._send(now)
+                if n and len(self.compute_timeout) < MAX_SAMPLES:
+                    self.compute_timeout.extend([(perf() - t0) / n] * n)
 
     def stats(self) -> dict[str, Any]:
         """The session's counters with the adapter's: compute time, errors, the process."""
@@ -110,6 +130,11 @@ class RemoteServer:
             "pid": os.getpid(),
             "session": s["session"],
             "wall_s": round(time.monotonic() - self._started, 3),
+            "cpu_s": round(time.process_time() - self._cpu0, 3),
+            "batches": {
+                "n": self.batches,
+                "mean": round(self.read / max(1, self.batches), 2),
+            },
             "wait_lr_s": s["wait_lr_s"],
             "packets": packets,
             "sessions": s["sessions"],

@@ -1,0 +1,176 @@
+"""The remote answers a batch of datagrams as it answers them one by one, and as each plant's
+own :class:`~dualrate.nodes.RemoteController` would: generated plants, measurements, losses,
+late arrivals and batch boundaries, over every sensing, estimator and strategy."""
+
+from __future__ import annotations
+
+from functools import cache
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from dualrate.messages import Measurement
+from dualrate.nodes import RemoteController
+from dualrate.runtime import protocol as P
+from dualrate.runtime.remote_session import RemoteSession
+from dualrate.scenarios import load_scenario
+from dualrate.strategies import STRATEGIES, get
+from dualrate.system import System
+
+KEY = bytes(range(32))
+WAIT = 0.08
+ESTIMATORS = ("state", "kalman", "difference")
+TOL = 1e-12  # c.a.u.: the array formulas against the scalar ones, rounding only
+
+
+@cache
+def system(estimator: str) -> System:
+    """The experiment scenario with state sensing, or output sensing and ``estimator``."""
+    sc = load_scenario("experiment")
+    if estimator == "state":
+        return sc.variant(measures="state").system()
+    return sc.variant(estimator=estimator).system()
+
+
+def arrivals(sys_: System, seed: int) -> list[tuple[float, bytes, Any, Measurement]]:
+    """Measurements of 1-6 plants over 4-12 periods, each lost with probability 0.3 and
+    delayed by up to 1.5 times the waiting time, sorted by arrival."""
+    rng = np.random.default_rng(seed)
+    LN = sys_.config.timing.steps_per_period
+    NT = sys_.config.timing.NT
+    out = []
+    for pid in range(1, int(rng.integers(1, 7)) + 1):
+        phase = float(rng.uniform(0, NT))
+        for k in range(int(rng.integers(4, 13))):
+            if rng.random() < 0.3:
+                continue
+            n = np.sort(rng.choice(np.arange(1, LN), size=int(rng.integers(0, 4)), replace=False))
+            u = rng.normal(0, 0.3, len(n) + 1)
+            applied = tuple((int(a), float(v)) for a, v in zip([0, *n], u, strict=True))
+            m = Measurement(
+                k=k,
+                y=float(rng.normal(0, 0.02)),
+                x=tuple(rng.normal(0, 0.02, 2)) if sys_.sensor.measures == "state" else (),
+                u_last=float(rng.normal(0, 0.3)),
+                plant_id=pid,
+                applied=applied if sys_.sensor.measures == "output" else (),
+            )
+            d = P.Datagram.measurement(
+                plant_id=pid, session=40 + pid, seq=k, k=k, sent_at=0.0, y=m.y, x=m.x,
+                u_last=m.u_last, applied=m.applied,
+            )  # fmt: skip
+            t = 10.0 + phase + k * NT + float(rng.uniform(0, 1.5 * WAIT))
+            out.append((t, P.encode(d, KEY), ("local", pid), m))
+    out.sort(key=lambda a: a[0])
+    return out
+
+
+def drive(remote: RemoteSession, items: list, cuts: list[int], batched: bool) -> list[P.Datagram]:
+    """Feed ``items`` in the batches between ``cuts``, the expired waiting times before each
+    batch; returns the control packets sent, in order."""
+    sent = []
+    bounds = [0, *cuts, len(items)]
+    for lo, hi in zip(bounds, bounds[1:], strict=False):
+        batch = items[lo:hi]
+        if not batch:
+            continue
+        while (t := remote.get_timer()) is not None and t <= batch[0][0]:
+            remote.handle_timer(t)
+            sent += remote.datagrams_to_send(t)
+        now = batch[-1][0]
+        if batched:
+            remote.receive_datagrams([(b, a) for _, b, a, _ in batch], now)
+        else:
+            for _, b, a, _ in batch:
+                remote.receive_datagram(b, a, now)
+        sent += remote.datagrams_to_send(now)
+    return [P.decode(d, KEY) for d, _ in sent]
+
+
+def sessions(sys_: System, strategy: str) -> tuple[RemoteSession, RemoteSession]:
+    def one() -> RemoteSession:
+        return RemoteSession(sys_, get(strategy), KEY, wait_lr=WAIT, session_id=9)
+
+    return one(), one()
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    estimator=st.sampled_from(ESTIMATORS),
+    strategy=st.sampled_from(sorted(STRATEGIES)),
+    data=st.data(),
+)
+def test_a_batch_is_answered_as_its_datagrams_one_by_one(
+    seed: int, estimator: str, strategy: str, data: st.DataObject
+) -> None:
+    sys_ = system(estimator)
+    items = arrivals(sys_, seed)
+    cuts = sorted(data.draw(st.lists(st.integers(0, len(items)), max_size=len(items) // 2)))
+    a, b = sessions(sys_, strategy)
+    one_by_one = drive(a, items, cuts, batched=False)
+    batched = drive(b, items, cuts, batched=True)
+    assert [(d.plant_id, d.k, d.measured, d.seq) for d in batched] == [
+        (d.plant_id, d.k, d.measured, d.seq) for d in one_by_one
+    ]
+    for x, y in zip(batched, one_by_one, strict=True):
+        assert_allclose(x.u_pi, y.u_pi, rtol=0, atol=TOL)
+    assert a.stats() == b.stats()
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    estimator=st.sampled_from(ESTIMATORS),
+    strategy=st.sampled_from(sorted(STRATEGIES)),
+    data=st.data(),
+)
+def test_a_batch_is_answered_as_each_plants_own_controller(
+    seed: int, estimator: str, strategy: str, data: st.DataObject
+) -> None:
+    """Each plant's packets, in order, are those of a :class:`RemoteController` fed that
+    plant's measurements and, where the remote sent an estimated packet or skipped a
+    period, its timeouts."""
+    sys_ = system(estimator)
+    items = arrivals(sys_, seed)
+    cuts = sorted(data.draw(st.lists(st.integers(0, len(items)), max_size=len(items) // 2)))
+    remote, _ = sessions(sys_, strategy)
+    sent = drive(remote, items, cuts, batched=True)
+    meas = {(m.plant_id, m.k): m for *_, m in items}
+    alone: dict[int, tuple[RemoteController, int]] = {}
+    for d in sent:
+        if d.plant_id not in alone:
+            c = RemoteController.for_system(sys_, get(strategy), plant_id=d.plant_id)
+            c.start_at_rest(d.k)
+            alone[d.plant_id] = (c, d.k)
+        c, k_next = alone[d.plant_id]
+        for k in range(k_next, d.k):  # periods handled without a packet sent
+            c.on_timeout(k)
+        want = c.on_measurement(meas[(d.plant_id, d.k)]) if d.measured else c.on_timeout(d.k)
+        assert want is not None and want.measured == d.measured
+        assert_allclose(d.u_pi, want.u_pi, rtol=0, atol=TOL)
+        alone[d.plant_id] = (c, d.k + 1)
+    assert len(sent) == remote.counts["sent_rl"]
+
+
+@pytest.mark.parametrize("estimator", ESTIMATORS)
+def test_the_generated_sets_exercise_losses_late_arrivals_and_catch_up(estimator: str) -> None:
+    """The generator makes what the equality tests must cover: estimated packets, stale
+    measurements, and measurements answered after periods whose timeout had not fired."""
+    sys_ = system(estimator)
+    counts: dict[str, int] = {"timeouts": 0, "stale_lr": 0, "catch_up": 0}
+    for seed in range(20):
+        items = arrivals(sys_, seed)
+        remote, _ = sessions(sys_, "di-p")
+        sent = drive(remote, items, list(range(0, len(items), 7)), batched=True)
+        counts["timeouts"] += remote.counts["timeouts"]
+        counts["stale_lr"] += remote.counts["stale_lr"]
+        last: dict[int, int] = {}
+        for d in sent:
+            counts["catch_up"] += d.plant_id in last and d.k > last[d.plant_id] + 1
+            last[d.plant_id] = d.k
+    assert all(v > 0 for v in counts.values()), counts
