@@ -131,7 +131,7 @@ def _signal(pid: int, sig: int) -> None:
 
 def merge_stats(parts: list[dict], compute: array, compute_timeout: array) -> dict[str, Any]:
     """The workers' statistics summed, in the shape of one remote's, with ``workers``: each
-    worker's own (without its plants). The compute-time percentiles are over every worker's
+    worker's own (``plants``: how many). The compute-time percentiles are over every worker's
     samples (``compute``, ``compute_timeout``, seconds).
 
     >>> one = {"received": 2, "rejected": {"tag": 1}, "packets": {"recv_lr": 1},
@@ -168,5 +168,5 @@ def merge_stats(parts: list[dict], compute: array, compute_timeout: array) -> di
     out["compute_ms"] = percentiles_ms(compute)
     out["compute_timeout_ms"] = percentiles_ms(compute_timeout)
     out["plants"] = {k: v for p in parts for k, v in p["plants"].items()}
-    out["workers"] = [{k: v for k, v in p.items() if k != "plants"} for p in parts]
+    out["workers"] = [dict(p, plants=len(p["plants"])) for p in parts]
     return out
