@@ -112,6 +112,8 @@ def sender(
                 if r:
                     drain()
             late_send = max(late_send, -rem)
+            if rem < -0.001 and seq % 16 == 0:
+                drain()  # behind schedule: still read the answers, or their latency grows
             d = Datagram.measurement(
                 plant_id=plant_ids[i],
                 session=session,
@@ -278,6 +280,10 @@ def main() -> int:
         f"answered measurement ({cpu / dur:.1%} of one core), load average "
         f"{os.getloadavg()[0]:.2f}"
     )
+    if "batches" in st:
+        print(
+            f"remote batches          {st['batches']['n']:10d}  (mean {st['batches']['mean']} datagrams)"
+        )
     for w in st.get("workers", []):
         print(
             f"  worker pid {w['pid']}: recv_lr {w['packets']['recv_lr']}, "

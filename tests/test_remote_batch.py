@@ -163,10 +163,10 @@ def test_the_generated_sets_exercise_losses_late_arrivals_and_catch_up(estimator
     measurements, and measurements answered after periods whose timeout had not fired."""
     sys_ = system(estimator)
     counts: dict[str, int] = {"timeouts": 0, "stale_lr": 0, "catch_up": 0}
-    for seed in range(20):
+    for seed in range(40):
         items = arrivals(sys_, seed)
         remote, _ = sessions(sys_, "di-p")
-        sent = drive(remote, items, list(range(0, len(items), 7)), batched=True)
+        sent = drive(remote, items, list(range(0, len(items), 3)), batched=True)
         counts["timeouts"] += remote.counts["timeouts"]
         counts["stale_lr"] += remote.counts["stale_lr"]
         last: dict[int, int] = {}

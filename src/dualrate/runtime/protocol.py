@@ -50,6 +50,7 @@ import struct
 from dataclasses import dataclass
 from hashlib import sha256
 from itertools import pairwise
+from typing import Any
 
 MAGIC = b"DR"
 VERSION = 2
@@ -178,9 +179,30 @@ class Datagram:
         return cls(CONTROL, plant_id, session, seq, k, sent_at, flags, u_pi=tuple(u_pi))
 
 
+_PADS: dict[bytes, tuple[Any, Any]] = {}
+"""Per key, SHA-256 states after the HMAC's inner and outer padded keys (RFC 2104)."""
+
+
 def tag(key: bytes, data: bytes) -> bytes:
-    """HMAC-SHA256 of ``data`` truncated to :data:`TAG_SIZE` bytes."""
-    return hmac.digest(key, data, sha256)[:TAG_SIZE]  # one-shot C path, same value
+    """HMAC-SHA256 of ``data`` truncated to :data:`TAG_SIZE` bytes.
+
+    The hash states of the padded key are kept per key, so that each tag costs the two
+    hashes of the message only (the value is ``hmac.digest(key, data, sha256)``'s).
+
+    >>> tag(bytes(32), b"x") == hmac.digest(bytes(32), b"x", sha256)[:TAG_SIZE]
+    True
+    """
+    pads = _PADS.get(key)
+    if pads is None:
+        k = key if len(key) <= 64 else sha256(key).digest()
+        k = k.ljust(64, b"\0")
+        pads = sha256(bytes(b ^ 0x36 for b in k)), sha256(bytes(b ^ 0x5C for b in k))
+        if len(_PADS) < 64:
+            _PADS[key] = pads
+    inner, outer = pads[0].copy(), pads[1].copy()
+    inner.update(data)
+    outer.update(inner.digest())
+    return outer.digest()[:TAG_SIZE]
 
 
 def encode(d: Datagram, key: bytes | None) -> bytes:
@@ -284,5 +306,5 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
 
 
 def _finite(*values: float) -> None:
-    if not all(math.isfinite(v) for v in values):
+    if not all(map(math.isfinite, values)):
         raise ProtocolError("value", "non-finite number")

@@ -178,6 +178,7 @@ class RemoteSession:
         self.table = ControllerTable(system, strategy)
         self._estimates = self.table.estimator is not None
         self._retired: list[int] = []
+        self._key_of: dict[int, PlantKey] = {}  # plant id -> its key in plants
 
     # -- time ------------------------------------------------------------------------------
     def get_timer(self) -> float | None:
@@ -257,14 +258,14 @@ class RemoteSession:
         if st is None:
             # A new session of this plant (the local restarted): the black channel now
             # refuses the old one, so its controller is dropped too.
-            for old in [x for x in self.plants if x[0] == d.plant_id]:
+            if (old := self._key_of.get(d.plant_id)) is not None:
                 self._forget(old)
                 self.counts["replaced"] += 1
         if st is None or d.k - st.next_k > CATCH_UP_MAX:
             if st is not None:
                 self._forget(key)
             st = PlantState(self.table.add(d.k), addr, d.k)
-            self.plants[key] = st
+            self.plants[key], self._key_of[d.plant_id] = st, key
             self.counts["sessions"] += 1
         st.addr, st.last_seen = addr, now
         st.recv_lr += 1
@@ -303,19 +304,11 @@ class RemoteSession:
     def datagrams_to_send(self, now: float) -> list[tuple[bytes, Any]]:
         """The queued control packets with their addresses, encoded with ``sent_at = now``;
         the queue is emptied."""
-        sid, key = self.session_id, self.key
-        out = [
-            (
-                encode(
-                    Datagram.control(
-                        plant_id=p, session=sid, seq=q, k=k, sent_at=now, u_pi=u, measured=m
-                    ),
-                    key,
-                ),
-                addr,
-            )
-            for p, q, k, u, m, addr in self._outbox
-        ]
+        sid, key, control = self.session_id, self.key, Datagram.control
+        out = []
+        for p, q, k, u, m, addr in self._outbox:
+            d = control(plant_id=p, session=sid, seq=q, k=k, sent_at=now, u_pi=u, measured=m)
+            out.append((encode(d, key), addr))
         self._outbox.clear()
         return out
 
@@ -339,6 +332,8 @@ class RemoteSession:
     def _forget(self, key: PlantKey) -> None:
         """Drop a plant; its row is released once the current batch is answered."""
         self._retired.append(self.plants.pop(key).row)
+        if self._key_of.get(key[0]) == key:
+            del self._key_of[key[0]]
 
     def _release(self) -> None:
         for row in self._retired:
