@@ -281,9 +281,8 @@ def main() -> int:
         f"{os.getloadavg()[0]:.2f}"
     )
     if "batches" in st:
-        print(
-            f"remote batches          {st['batches']['n']:10d}  (mean {st['batches']['mean']} datagrams)"
-        )
+        b = st["batches"]
+        print(f"remote batches          {b['n']:10d}  (mean {b['mean']} datagrams)")
     for w in st.get("workers", []):
         print(
             f"  worker pid {w['pid']}: recv_lr {w['packets']['recv_lr']}, "

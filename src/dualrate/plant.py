@@ -84,14 +84,14 @@ class Actuation:
         dz = self.dead_zone or 0.0
         if self.compensation and dz:
             v = v + np.sign(v) * dz
+        # minimum/maximum: np.clip's values at a fraction of its call overhead
         if self.saturation is not None:
-            v = np.clip(v, -self.saturation, self.saturation)
+            v = np.minimum(np.maximum(v, -self.saturation), self.saturation)
         if dz:
-            inside = np.abs(v) <= dz
-            if self.dead_zone_model == "shift":
-                v = np.where(inside, 0.0, v - np.sign(v) * dz)
+            if self.dead_zone_model == "shift":  # v - sign(v) dz outside, v - v = 0 inside
+                v = v - np.minimum(np.maximum(v, -dz), dz)
             else:
-                v = np.where(inside, 0.0, v)
+                v = np.where(np.abs(v) <= dz, 0.0, v)
         if np.ndim(v) == 0:
             return float(v)
         return v

@@ -117,7 +117,8 @@ class ControllerTable:
         self.est_P[row] = 0.0
         self.u_prev[row] = self.e_prev[row] = 0.0
         rows = np.array([row])
-        self._step(rows, np.array([k - 1]), np.zeros(1), np.zeros((1, self.nx)), np.zeros(1))
+        zero = np.zeros(1)
+        self._step(rows, np.array([k - 1]), zero, np.zeros((1, self.nx)), zero)
         self.last_y[row], self.has_y[row] = 0.0, True
         return row
 
@@ -142,15 +143,16 @@ class ControllerTable:
         """The pieces ``(n, u)`` of each row's measurement as a :class:`BatchApplied` whose
         events are the basic instants ``0 .. L N - 1``: the effective input's change at each
         piece's ``n`` (``Plant.actuate`` of ``u``, as the scalar estimator applies it)."""
-        cols = [r for r, p in enumerate(pieces) for _ in p]
-        ns = [n for p in pieces for n, _ in p]
-        w = self.actuate(np.array([u for p in pieces for _, u in p], dtype=float))
-        first = np.ones(len(cols), dtype=bool)
-        first[1:] = np.diff(cols) != 0
-        dw = np.where(first, w, w - np.roll(w, 1))
-        dW = np.zeros((self.LN, len(pieces)))
-        dW[ns, cols] = dw  # the n of a row's pieces are distinct (protocol)
         R = len(pieces)
+        w = self.actuate(np.array([u for p in pieces for _, u in p], dtype=float)).tolist()
+        dW = np.zeros((self.LN, R))
+        i = 0
+        for r, p in enumerate(pieces):
+            prev = 0.0
+            for n, _ in p:  # the n of a row's pieces are distinct (protocol)
+                dW[n, r] = w[i] - prev
+                prev = w[i]
+                i += 1
         return BatchApplied(dW, np.zeros(R), np.full(R, self.LN, dtype=np.int64))
 
     def on_measurements(
@@ -197,7 +199,8 @@ class ControllerTable:
         sending = self.has_y[rows] & (not self.skip)
         out = np.zeros((R, 1))
         s = rows[sending]
-        out[sending] = self._step(s, k[sending], self.last_y[s], np.zeros((len(s), 0)), 0.0)
+        y = self.last_y[s]
+        out[sending] = self._step(s, k[sending], y, np.zeros((len(s), 0)), np.zeros_like(y))
         return sending, out
 
     def _load_estimate(self, est: BatchEstimator, rows: IntArray) -> None:
@@ -227,7 +230,7 @@ class ControllerTable:
         k: IntArray,
         y: FloatArray,
         x: FloatArray,
-        u_held: FloatArray | float,
+        u_held: FloatArray,
     ) -> FloatArray:
         """Mirrors ``RemoteController._step`` (the caller keeps the measured output)."""
         refs = self._refs(k)
@@ -238,9 +241,8 @@ class ControllerTable:
         out = np.empty((len(rows), self.H + 1))
         out[:, 0] = u
         if self.predictor is not None:
-            held = np.broadcast_to(np.asarray(u_held, dtype=float), u.shape)
             # references (H + 1, R): row i of the horizon is r_{k+i} of every plant.
-            P = self.predictor.predict(x, u, u_prev, e, refs.T, held)
+            P = self.predictor.predict(x, u, u_prev, e, refs.T, u_held)
             self.P_u[rows], self.P_y[rows], self.P_x[rows], self.P_h[rows] = P
             self.k_last[rows] = k
             out[:, 1:] = P[0]
