@@ -277,8 +277,8 @@ def main() -> int:
     cpu = cpu1 - cpu0
     print(
         f"remote CPU over the load {cpu:8.3f} s: {cpu / max(measured, 1) * 1e6:.2f} us per "
-        f"answered measurement ({cpu / dur:.1%} of one core), load average "
-        f"{os.getloadavg()[0]:.2f}"
+        f"answered measurement, {cpu / max(pk['recv_lr'], 1) * 1e6:.2f} us per datagram read "
+        f"({cpu / dur:.1%} of one core), load average {os.getloadavg()[0]:.2f}"
     )
     if "batches" in st:
         b = st["batches"]

@@ -174,3 +174,20 @@ def test_the_generated_sets_exercise_losses_late_arrivals_and_catch_up(estimator
             counts["catch_up"] += d.plant_id in last and d.k > last[d.plant_id] + 1
             last[d.plant_id] = d.k
     assert all(v > 0 for v in counts.values()), counts
+
+
+@given(
+    plant_id=st.integers(0, 2**32 - 1),
+    seq=st.integers(0, 2**32 - 1),
+    k=st.integers(-(2**31), 2**31 - 1),
+    sent_at=st.floats(allow_nan=False, allow_infinity=False),
+    u_pi=st.lists(st.floats(allow_nan=False, allow_infinity=False), min_size=1, max_size=64),
+    measured=st.booleans(),
+    key=st.sampled_from([KEY, None]),
+)
+def test_the_remotes_encoder_gives_the_bytes_of_encode(
+    plant_id: int, seq: int, k: int, sent_at: float, u_pi: list, measured: bool, key: Any
+) -> None:
+    fields = dict(plant_id=plant_id, session=7, seq=seq, k=k, sent_at=sent_at, measured=measured)
+    want = P.encode(P.Datagram.control(**fields, u_pi=tuple(u_pi)), key)
+    assert P.encode_control(**fields, u_pi=tuple(u_pi), key=key) == want

@@ -237,6 +237,33 @@ def encode(d: Datagram, key: bytes | None) -> bytes:
     return msg + (bytes(TAG_SIZE) if key is None else tag(key, msg))
 
 
+def encode_control(
+    *,
+    plant_id: int,
+    session: int,
+    seq: int,
+    k: int,
+    sent_at: float,
+    u_pi: tuple[float, ...],
+    measured: bool,
+    key: bytes | None,
+) -> bytes:
+    """The bytes of ``encode(Datagram.control(...), key)`` without building the datagram:
+    the remote's answer to each measurement.
+
+    >>> a = dict(plant_id=1, session=2, seq=3, k=4, sent_at=0.5, u_pi=(0.1, 0.2), measured=True)
+    >>> encode_control(**a, key=bytes(32)) == encode(Datagram.control(**a), bytes(32))
+    True
+    """
+    n = len(u_pi)
+    if not 1 <= n <= MAX_ACTIONS:
+        raise ValueError("u_pi: need 1 to 64 actions")
+    flags = (FLAG_MEASURED if measured else 0) | (FLAG_INSECURE if key is None else 0)
+    head = _HEADER.pack(MAGIC, VERSION, CONTROL, flags, plant_id, session, seq, k, sent_at)
+    msg = head + _CTRL.pack(n) + struct.pack(f"!{n}d", *u_pi)
+    return msg + (bytes(TAG_SIZE) if key is None else tag(key, msg))
+
+
 def decode(data: bytes, key: bytes | None) -> Datagram:
     """Parse and verify a datagram.
 

@@ -57,7 +57,7 @@ import numpy as np
 
 from dualrate.config import ControllerConfig
 from dualrate.runtime.blackchannel import BlackChannel, Rejected
-from dualrate.runtime.protocol import MEASUREMENT, Datagram, encode
+from dualrate.runtime.protocol import MEASUREMENT, Datagram, encode_control
 from dualrate.runtime.remote_table import ControllerTable
 from dualrate.strategies import Strategy
 from dualrate.system import System
@@ -304,11 +304,12 @@ class RemoteSession:
     def datagrams_to_send(self, now: float) -> list[tuple[bytes, Any]]:
         """The queued control packets with their addresses, encoded with ``sent_at = now``;
         the queue is emptied."""
-        sid, key, control = self.session_id, self.key, Datagram.control
-        out = []
-        for p, q, k, u, m, addr in self._outbox:
-            d = control(plant_id=p, session=sid, seq=q, k=k, sent_at=now, u_pi=u, measured=m)
-            out.append((encode(d, key), addr))
+        sid, key = self.session_id, self.key
+        out = [
+            (encode_control(plant_id=p, session=sid, seq=q, k=k, sent_at=now, u_pi=u, measured=m,
+                            key=key), addr)
+            for p, q, k, u, m, addr in self._outbox
+        ]  # fmt: skip
         self._outbox.clear()
         return out
 
