@@ -287,17 +287,17 @@ class RemoteSession:
         """Answer measurements of distinct plants, after the periods before each whose
         timeout has not fired yet (their estimates, not sent)."""
         table = self.table
-        rows = np.array([w[0].row for w in work])
-        k = np.array([w[3].k for w in work])
-        behind = k - np.array([w[2] for w in work])
-        while (late := behind > 0).any():
-            table.on_timeouts(rows[late], k[late] - behind[late])
-            behind[late] -= 1
+        rows, k = np.array([(w[0].row, w[3].k) for w in work]).T
+        if any(first < d.k for _, _, first, d in work):
+            behind = k - np.array([w[2] for w in work])
+            while (late := behind > 0).any():
+                table.on_timeouts(rows[late], k[late] - behind[late])
+                behind[late] -= 1
         ds = [w[3] for w in work]
-        y = np.array([d.y for d in ds])
+        y, u_last = np.array([(d.y, d.u_last) for d in ds]).T
         x = np.array([d.x for d in ds]) if table.predictor else np.zeros((len(ds), 0))
         applied = table.applied([d.applied for d in ds]) if table.estimator else None
-        u_pi = table.on_measurements(rows, k, y, x, np.array([d.u_last for d in ds]), applied)
+        u_pi = table.on_measurements(rows, k, y, x, u_last, applied)
         for (st, key, _, d), u in zip(work, u_pi.tolist(), strict=True):
             self._queue(st, key, d.k, tuple(u), measured=True)
 
