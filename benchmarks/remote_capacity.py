@@ -22,7 +22,9 @@ CPU per answered measurement: the user + system time of the remote's processes (
 command and its workers, ``/proc/PID/stat``, the process's own CPU clock) over the load
 (from the first send to the last), divided by the answers built from a measurement. The
 share answered within the period: answers that reached their sender less than ``NT`` after
-it sent the measurement, over the measurements sent. ``--workers N`` runs
+it sent the measurement, over the measurements sent. Each sender sends its plants
+from ``--sockets`` source ports (default 16; plant i always from the same one), so that the
+kernel's ``SO_REUSEPORT`` balancing, by 4-tuple, spreads them. ``--workers N`` runs
 ``dualrate remote --workers N`` (1: the option is not passed, so that the benchmark also
 runs an older remote).
 """
@@ -59,14 +61,18 @@ def sender(
     out: mp.Queue,
     rt_priority: int,
     sensing: str,
+    n_socks: int,
 ) -> None:
     enter_realtime(max(0, rt_priority - 5))  # below the remote: it must not wait for us
     key = load_key(key_file)
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
-    sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
-    sock.connect(addr)
-    sock.setblocking(False)
+    socks = []
+    for _ in range(n_socks):  # plant i sends from socks[i % n_socks]: its own source port
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, 4 << 20)
+        sock.connect(addr)
+        sock.setblocking(False)
+        socks.append(sock)
     rx = BlackChannel(key, CONTROL)
     session = 1000 + index
     n = len(plant_ids)
@@ -80,7 +86,7 @@ def sender(
     sent_at: dict[tuple[int, int], float] = {}
     latencies: list[float] = []
 
-    def drain() -> None:
+    def drain(sock: socket.socket) -> None:
         nonlocal measured, estimated, in_period
         while True:
             try:
@@ -108,12 +114,12 @@ def sender(
                 rem = due - time.monotonic()
                 if rem <= 0:
                     break
-                r, _, _ = select.select([sock], [], [], rem)
-                if r:
-                    drain()
+                for r in select.select(socks, [], [], rem)[0]:
+                    drain(r)
             late_send = max(late_send, -rem)
             if rem < -0.001 and seq % 16 == 0:
-                drain()  # behind schedule: still read the answers, or their latency grows
+                for r in socks:  # behind schedule: still read the answers, or their
+                    drain(r)  # latency grows
             d = Datagram.measurement(
                 plant_id=plant_ids[i],
                 session=session,
@@ -127,16 +133,15 @@ def sender(
             )
             seq += 1
             try:
-                sock.send(encode(d, key))
+                socks[i % n_socks].send(encode(d, key))
                 sent += 1
                 sent_at[(plant_ids[i], k)] = d.sent_at
             except BlockingIOError:
                 pass
     end = time.monotonic() + 0.5
     while time.monotonic() < end:
-        r, _, _ = select.select([sock], [], [], 0.05)
-        if r:
-            drain()
+        for r in select.select(socks, [], [], 0.05)[0]:
+            drain(r)
     out.put(
         {
             "sent": sent,
@@ -182,6 +187,7 @@ def main() -> int:
     ap.add_argument("--rt-priority", type=int, default=0)
     ap.add_argument("--sensing", choices=("state", "output"), default="state")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--sockets", type=int, default=16, help="source ports per sender")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="dualrate-capacity-"))
     key_file = tmp / "link.key"
@@ -227,7 +233,7 @@ def main() -> int:
             mp.Process(
                 target=sender,
                 args=(i, g, addr, str(key_file), args.NT, args.seconds, start, q, args.rt_priority)
-                + (args.sensing,),
+                + (args.sensing, args.sockets),
             )
             for i, g in enumerate(groups)
         ]
