@@ -141,6 +141,8 @@ class RemoteSession:
     ----------
     plants : dict
         :class:`PlantState` by ``(plant_id, session)``.
+    table : ControllerTable
+        Every plant's controller, one row each (``PlantState.row``).
     counts : Counter
         Totals: ``recv_lr``, ``sent_rl``, ``stale_lr``, ``timeouts``, ``sessions``,
         ``replaced``, ``expired``, ``applied_actual``, ``applied_predicted``,
