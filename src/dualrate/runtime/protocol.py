@@ -50,6 +50,7 @@ import struct
 from dataclasses import dataclass
 from hashlib import sha256
 from itertools import pairwise
+from typing import Any
 
 MAGIC = b"DR"
 VERSION = 2
@@ -178,9 +179,30 @@ class Datagram:
         return cls(CONTROL, plant_id, session, seq, k, sent_at, flags, u_pi=tuple(u_pi))
 
 
+_PADS: dict[bytes, tuple[Any, Any]] = {}
+"""Per key, SHA-256 states after the HMAC's inner and outer padded keys (RFC 2104)."""
+
+
 def tag(key: bytes, data: bytes) -> bytes:
-    """HMAC-SHA256 of ``data`` truncated to :data:`TAG_SIZE` bytes."""
-    return hmac.digest(key, data, sha256)[:TAG_SIZE]  # one-shot C path, same value
+    """HMAC-SHA256 of ``data`` truncated to :data:`TAG_SIZE` bytes.
+
+    The hash states of the padded key are kept per key, so that each tag costs the two
+    hashes of the message only (the value is ``hmac.digest(key, data, sha256)``'s).
+
+    >>> tag(bytes(32), b"x") == hmac.digest(bytes(32), b"x", sha256)[:TAG_SIZE]
+    True
+    """
+    pads = _PADS.get(key)
+    if pads is None:
+        k = key if len(key) <= 64 else sha256(key).digest()
+        k = k.ljust(64, b"\0")
+        pads = sha256(bytes(b ^ 0x36 for b in k)), sha256(bytes(b ^ 0x5C for b in k))
+        if len(_PADS) < 64:
+            _PADS[key] = pads
+    inner, outer = pads[0].copy(), pads[1].copy()
+    inner.update(data)
+    outer.update(inner.digest())
+    return outer.digest()[:TAG_SIZE]
 
 
 def encode(d: Datagram, key: bytes | None) -> bytes:
@@ -212,6 +234,33 @@ def encode(d: Datagram, key: bytes | None) -> bytes:
     else:
         raise ValueError("direction: must be MEASUREMENT or CONTROL")
     msg = head + body
+    return msg + (bytes(TAG_SIZE) if key is None else tag(key, msg))
+
+
+def encode_control(
+    *,
+    plant_id: int,
+    session: int,
+    seq: int,
+    k: int,
+    sent_at: float,
+    u_pi: tuple[float, ...],
+    measured: bool,
+    key: bytes | None,
+) -> bytes:
+    """The bytes of ``encode(Datagram.control(...), key)`` without building the datagram:
+    the remote's answer to each measurement.
+
+    >>> a = dict(plant_id=1, session=2, seq=3, k=4, sent_at=0.5, u_pi=(0.1, 0.2), measured=True)
+    >>> encode_control(**a, key=bytes(32)) == encode(Datagram.control(**a), bytes(32))
+    True
+    """
+    n = len(u_pi)
+    if not 1 <= n <= MAX_ACTIONS:
+        raise ValueError("u_pi: need 1 to 64 actions")
+    flags = (FLAG_MEASURED if measured else 0) | (FLAG_INSECURE if key is None else 0)
+    head = _HEADER.pack(MAGIC, VERSION, CONTROL, flags, plant_id, session, seq, k, sent_at)
+    msg = head + _CTRL.pack(n) + struct.pack(f"!{n}d", *u_pi)
     return msg + (bytes(TAG_SIZE) if key is None else tag(key, msg))
 
 
@@ -284,5 +333,5 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
 
 
 def _finite(*values: float) -> None:
-    if not all(math.isfinite(v) for v in values):
+    if not all(map(math.isfinite, values)):
         raise ProtocolError("value", "non-finite number")
