@@ -41,6 +41,12 @@ def register(sub: Any) -> None:
         help="SCHED_FIFO priority of remote and local (default: 10 if allowed, else 0)",
     )
     p.add_argument("--out", default="out/experiment", help="output folder")
+    p.add_argument(
+        "--plant-io",
+        default="sim",
+        choices=["sim", "opcua"],
+        help="sim: the plant inside the local; opcua: a digital twin (dualrate twin) per run",
+    )
     add_dashboard_arguments(p, local=False)
     p.set_defaults(func=run)
 
@@ -120,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
                 rt_priority=prio,
                 progress=bar,
                 dashboard=dashboard,
+                plant_io=args.plant_io,
             )
         except ChildError as exc:
             print(f"dualrate experiment: error: {exc}", file=sys.stderr)
@@ -130,7 +137,8 @@ def run(args: argparse.Namespace) -> int:
         time_scale=args.time_scale,
         rt_priority=prio,
         paper_table4=PAPER_TABLE4,
-        metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the local's actuations",
+        metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the "
+        + ("twin's log of its writes" if args.plant_io == "opcua" else "local's actuations"),
     )
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     from dualrate.plotting import plot_responses

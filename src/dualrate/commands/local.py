@@ -61,6 +61,9 @@ def register(sub: Any) -> None:
         default=0,
         help="SCHED_FIFO priority 1-99 for the loop (default 0: normal scheduling)",
     )
+    # provisional (the lead merges the full --plant-io of the plant-I/O drivers): sim | opcua
+    p.add_argument("--plant-io", default="sim", help="sim (default) or opcua")
+    p.add_argument("--opcua-url", default=None, help="opc.tcp://HOST:PORT of the plant's server")
     add_dashboard_arguments(p)
     p.set_defaults(func=run)
 
@@ -75,17 +78,12 @@ def write_fine_log(path: str | Path, sc: Scenario, report: LocalReport, duration
     """``t,r,y,u`` at every basic period, rebuilt exactly from the plant's actuation events."""
     import numpy as np
 
-    from dualrate.runtime.plant_io import trajectory
+    from dualrate.runtime.plant_io import write_trajectory_csv
 
     tm = sc.config.timing
     n = min(tm.steps(duration), len(report.records) * tm.steps_per_period)
     t = np.arange(n, dtype=np.float64) * tm.t
-    y, u = trajectory(sc.plant(), report.events, t)
-    r = np.array([sc.reference(float(v)) for v in t])
-    with open(path, "w") as f:
-        f.write("t,r,y,u\n")
-        for row in zip(t, r, y, u, strict=True):
-            f.write(",".join(f"{v:.9g}" for v in row) + "\n")
+    write_trajectory_csv(path, sc.plant(), sc.reference, report.events, t)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -97,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
     from dualrate.runtime.local import LocalNode, stderr_line
     from dualrate.runtime.local_session import LocalSession
     from dualrate.runtime.netaddr import connect_udp, parse_addr
-    from dualrate.runtime.plant_io import SimulatedPlant
+    from dualrate.runtime.plant_io import PlantIOError, SimulatedPlant
     from dualrate.runtime.realtime import enter_realtime
     from dualrate.runtime.signals import StopFlag
     from dualrate.scenarios import load_scenario
@@ -124,7 +122,20 @@ def run(args: argparse.Namespace) -> int:
     stop = StopFlag().install()
     if key is None:
         print("dualrate local: --insecure: packets are NOT authenticated", file=sys.stderr)
-    plant = SimulatedPlant(sc.plant())
+    plant: Any = SimulatedPlant(sc.plant())
+    if args.plant_io == "opcua":  # provisional: see --plant-io
+        from dataclasses import replace
+
+        from dualrate.runtime.opcua.client import OpcUaPlant
+
+        cfg = replace(sc.plant_io, kind="opcua", url=args.opcua_url)
+        wall = (cfg.timeout or sc.config.timing.T / 2) * args.time_scale
+        plant = OpcUaPlant(cfg, measures=sc.sensor.measures, timeout=wall)
+        try:
+            plant.open()
+        except PlantIOError as exc:
+            raise InputError("--opcua-url", "url", str(exc)) from None
+    y0, x0 = plant.read(0.0)  # a plant read for its output only has no state: none at rest
     session = LocalSession(
         sc.system(),
         strategy,
@@ -132,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
         duration=args.duration,
         session_id=new_session(),
         plant_id=args.plant_id,
-        rest=plant.read(0.0),
+        rest=(y0, x0 or None),
         seed=sc.seed if args.seed is None else args.seed,
         log=stderr_line,
     )
@@ -144,6 +155,7 @@ def run(args: argparse.Namespace) -> int:
         node.run(stop)
     finally:
         sock.close()
+        getattr(plant, "close", lambda: None)()
         report = node.report()
         stats = dict(report.stats, remote=f"{addr[0]}:{addr[1]}", scenario=sc.name, scheduler=sched)
         Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n")

@@ -6,6 +6,11 @@ the others with SIGTERM, and reads their logs. The nominal run is a separate rea
 the relay passing everything through (``--no-impairment``). J1 and J2 are computed with
 :func:`dualrate.summary.summarise` on the output rebuilt at the basic period ``t`` from the
 local's actuation events (``--fine-log``), the same grid as the simulator's indexes.
+
+With ``plant_io="opcua"`` each run starts a digital twin (``dualrate twin``) first and the
+local drives it over OPC UA; the twin is then the plant, and the output is rebuilt from the
+twin's own ``t,u,y`` log instead, on the same grid of ``t`` in the twin's scenario time
+(:mod:`dualrate.runtime.opcua.twin_log`).
 """
 
 from __future__ import annotations
@@ -135,8 +140,10 @@ def run_one(
     seed: int | None,
     rt_priority: int,
     dashboard: str | None = None,
+    plant_io: str = "sim",
 ) -> Run:
-    """Remote + relay + local for one strategy; ``nominal`` runs without impairment.
+    """Remote + relay + local for one strategy (and a twin first, with ``plant_io="opcua"``);
+    ``nominal`` runs without impairment.
 
     Each run has a fresh link key, ``out/<strategy>/link.key``. ``seed`` (``None``: the
     scenario's) seeds the relay's impairment and the local's sensor noise, as
@@ -150,6 +157,12 @@ def run_one(
     write_key(key_file)
     common = ["--scenario", scenario, "--time-scale", f"{time_scale:g}"]
     rt = ["--rt-priority", str(rt_priority)]
+    plant_args, twin = ["--fine-log", str(run.path("fine.csv"))], None
+    if plant_io == "opcua":
+        twin_args = ["--listen", "opc.tcp://127.0.0.1:0", "--log", str(run.path("twin.csv"))]
+        twin = children.start("twin", ["twin", *common, *rt, *twin_args], run.path("twin.err"))
+        url = _read_address("twin", twin, run.path("twin.err"), 60.0)
+        plant_args = ["--plant-io", "opcua", "--opcua-url", url]
     remote = children.start(
         "remote",
         [
@@ -205,8 +218,7 @@ def run_one(
             str(run.path("local.json")),
             "--trace",
             str(run.path("trace.csv")),
-            "--fine-log",
-            str(run.path("fine.csv")),
+            *plant_args,
             *seeded,
             *([] if dashboard is None else ["--dashboard", dashboard]),
             *([] if dashboard is None else ["--dashboard-label", f"experiment: {strategy}"]),
@@ -219,10 +231,14 @@ def run_one(
         raise ChildError("local did not finish in time") from None
     if code != 0:
         raise ChildError(f"local exited {code}: {_last_line(run.path('local.err'))}")
-    for name, p in (("relay", relay), ("remote", remote)):
-        rc = children.stop(p)
+    for name, p in (("relay", relay), ("remote", remote), ("twin", twin)):
+        rc = 0 if p is None else children.stop(p)
         if rc != 0:
             raise ChildError(f"{name} exited {rc}: {_last_line(run.path(name + '.err'))}")
+    if twin is not None:
+        from dualrate.runtime.opcua.twin_log import fine_log_of_run
+
+        fine_log_of_run(folder, load_scenario(scenario), duration)
     return run
 
 
@@ -333,9 +349,11 @@ def run_experiment(
     rt_priority: int = 0,
     progress: Any = None,
     dashboard: str | None = None,
+    plant_io: str = "sim",
 ) -> tuple[dict[str, Any], dict[str, SimulationResult]]:
     """Run nominal and ``strategies``; returns the summary and the responses. ``dashboard``:
-    ``HOST:PORT`` where each run's local serves the live page in turn."""
+    ``HOST:PORT`` where each run's local serves the live page in turn; ``plant_io``:
+    ``"sim"`` (the plant inside the local) or ``"opcua"`` (a twin per run)."""
     out.mkdir(parents=True, exist_ok=True)
     names = ["nominal", *[s for s in strategies if s != "nominal"]]
     runs: dict[str, Run] = {}
@@ -353,6 +371,7 @@ def run_experiment(
                     seed=seed,
                     rt_priority=rt_priority,
                     dashboard=dashboard,
+                    plant_io=plant_io,
                 )
                 children.stop_all()
                 if progress is not None:
@@ -360,7 +379,8 @@ def run_experiment(
         finally:
             children.stop_all()
     sc = load_scenario(scenario)
-    return summarise_runs(runs, sc.reference, sc.config.timing.NT)
+    summary, results = summarise_runs(runs, sc.reference, sc.config.timing.NT)
+    return {"plant_io": plant_io, **summary}, results
 
 
 def rt_priority_available() -> int:

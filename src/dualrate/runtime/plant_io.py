@@ -19,7 +19,8 @@ True
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Protocol
 
 import numpy as np
@@ -179,3 +180,19 @@ def trajectory(
         y[i] = sim.read(float(t))[0]
         u[i] = sim.u
     return y, u
+
+
+def write_trajectory_csv(
+    path: str | Path,
+    plant: Plant,
+    reference: Callable[[float], float],
+    events: Sequence[tuple[float, float]],
+    times: FloatArray,
+) -> None:
+    """``t,r,y,u`` at ``times`` (the ``--fine-log`` format), by :func:`trajectory`."""
+    y, u = trajectory(plant, events, times)
+    r = np.array([reference(float(v)) for v in times])
+    with open(path, "w") as f:
+        f.write("t,r,y,u\n")
+        for row in zip(times, r, y, u, strict=True):
+            f.write(",".join(f"{v:.9g}" for v in row) + "\n")

@@ -1,0 +1,292 @@
+"""The local side's plant over OPC UA: :class:`OpcUaPlant`, a
+:class:`~dualrate.runtime.plant_io.PlantIO`.
+
+It reads the position from one node and writes the action to another (the node ids of
+:class:`~dualrate.scenarios.plant_io.PlantIOConfig`, by default ``ns=2;s=dualrate.y`` and
+``ns=2;s=dualrate.u``), and reads the state node only when the sensor measures the state.
+A read is one Read request for all its nodes, a write one Write request of the Value
+attribute alone (a Double, no timestamps, which any server accepts).
+
+The asyncua client runs on an event loop of its own that is driven in the caller's thread
+(``run_until_complete`` per request): a request costs no hand-over to another thread, so
+its latency is the server's answer plus the encoding, and the real-time priority of the
+local's loop covers the I/O too. The client's background tasks (its health probe) advance
+while a request runs, which is every fast period.
+
+Every failure is a :class:`~dualrate.runtime.plant_io.PlantIOError`: ``timeout`` (no answer
+within ``timeout`` wall seconds), ``status`` (a bad OPC UA status code), ``disconnected``
+(the connection is gone or cannot be made) or ``error`` (anything else).
+
+Examples
+--------
+>>> from dualrate.scenarios.plant_io import PlantIOConfig
+>>> plant = OpcUaPlant(PlantIOConfig(kind="opcua", url="opc.tcp://127.0.0.1:9"), timeout=0.05)
+>>> try:
+...     plant.read(0.0)
+... except PlantIOError as exc:
+...     print(exc.kind)
+disconnected
+"""
+
+from __future__ import annotations
+
+import asyncio
+import atexit
+import logging
+import os
+import sys
+from collections.abc import Coroutine
+from typing import Any, TypeVar
+
+from asyncua import Client, ua
+from asyncua.crypto.security_policies import SecurityPolicyBasic256Sha256
+
+from dualrate.runtime.plant_io import PlantIOError
+from dualrate.scenarios.plant_io import PlantIOConfig
+
+# asyncua logs its warnings (a refused write, a teardown on a dead link) through logging; the
+# faults reach the caller as PlantIOError, so nothing of it goes to stderr unless configured.
+logging.getLogger("asyncua").addHandler(logging.NullHandler())
+
+NO_SECURITY = "dualrate local: OPC UA without security (no --opcua-cert/--opcua-key)"
+"""The stderr line of a connection without certificate and key."""
+
+OPEN_TIMEOUT = 3.0
+"""Wall seconds :meth:`OpcUaPlant.open` may take at most (beyond a longer ``timeout``)."""
+
+CLOSE_TIMEOUT = 0.5
+"""Wall seconds :meth:`OpcUaPlant.close` waits for the server to close the session."""
+
+_LINK_CODES = {
+    ua.StatusCodes.BadConnectionClosed,
+    ua.StatusCodes.BadSecureChannelClosed,
+    ua.StatusCodes.BadSessionClosed,
+    ua.StatusCodes.BadSessionIdInvalid,
+    ua.StatusCodes.BadServerNotConnected,
+    ua.StatusCodes.BadShutdown,
+    ua.StatusCodes.BadCommunicationError,
+    ua.StatusCodes.BadNotConnected,
+}
+"""Status codes that mean the link is gone rather than the request refused."""
+
+R = TypeVar("R")
+
+
+def _node(text: str, field: str) -> ua.NodeId:
+    try:
+        return ua.NodeId.from_string(text)
+    except Exception:  # asyncua raises several kinds on a malformed id
+        raise ValueError(
+            f"{field}: {text!r} is not an OPC UA node id (e.g. ns=2;s=dualrate.y)"
+        ) from None
+
+
+def _kind(exc: BaseException) -> str:
+    """The :class:`PlantIOError` kind of an exception raised by a request."""
+    if isinstance(exc, TimeoutError):  # asyncio.TimeoutError is TimeoutError (3.11)
+        return "timeout"
+    if isinstance(exc, ua.UaStatusCodeError):
+        return "disconnected" if exc.code in _LINK_CODES else "status"
+    if isinstance(exc, (ConnectionError, OSError, EOFError)):
+        return "disconnected"
+    return "error"
+
+
+def _check(status: ua.StatusCode | None, what: str) -> None:
+    if status is not None and not status.is_good():
+        kind = "disconnected" if status.value in _LINK_CODES else "status"
+        raise PlantIOError(kind, f"{what}: {status.name}")
+
+
+def _uri_of(certificate: str) -> str | None:
+    """The application URI (a URI subject alternative name) of a PEM or DER certificate."""
+    from cryptography import x509
+
+    data = open(certificate, "rb").read()
+    cert = (
+        x509.load_pem_x509_certificate(data)
+        if data.lstrip().startswith(b"-----")
+        else x509.load_der_x509_certificate(data)
+    )
+    try:
+        san = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    except x509.ExtensionNotFound:
+        return None
+    uris = san.get_values_for_type(x509.UniformResourceIdentifier)
+    return uris[0] if uris else None
+
+
+class OpcUaPlant:
+    """The plant behind an OPC UA server.
+
+    Parameters
+    ----------
+    config : PlantIOConfig
+        ``url`` (``opc.tcp://HOST:PORT``, required), the node ids, and ``certificate`` and
+        ``private_key`` for the policy Basic256Sha256 with SignAndEncrypt.
+    measures : {"output", "state"}
+        What the sensor carries: with ``"state"`` a read also reads ``x_node`` (an array of
+        Double); with ``"output"`` the state read is ``()``.
+    timeout : float
+        Wall seconds a read or a write may take before it fails as ``timeout``.
+
+    Attributes
+    ----------
+    events : list of (float, float)
+        ``(now, u)`` of every write the server acknowledged, in order.
+    """
+
+    def __init__(self, config: PlantIOConfig, *, measures: str = "output", timeout: float) -> None:
+        if not config.url or not config.url.startswith("opc.tcp://"):
+            raise ValueError("url: an OPC UA server's opc.tcp://HOST:PORT is required")
+        if measures not in ("output", "state"):
+            raise ValueError("measures: must be 'output' or 'state'")
+        if not timeout > 0:
+            raise ValueError("timeout: must be positive")
+        for field, path in (
+            ("certificate", config.certificate),
+            ("private_key", config.private_key),
+        ):
+            if path is not None and not os.path.isfile(path):
+                raise ValueError(f"{field}: file {path!r} does not exist")
+        self.config = config
+        self.url = config.url
+        self.measures = measures
+        self.timeout = float(timeout)
+        self._y = _node(config.y_node, "y_node")
+        self._u = _node(config.u_node, "u_node")
+        self._read_nodes = [self._y] + (
+            [_node(config.x_node, "x_node")] if measures == "state" else []
+        )
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._client: Client | None = None
+        self._told = False
+        self.events: list[tuple[float, float]] = []
+
+    # -- connection ------------------------------------------------------------------------
+    def open(self) -> None:
+        """Connect (again: a previous connection is dropped first); raises
+        :class:`PlantIOError` (``disconnected`` when no server answers) within
+        ``max(timeout, OPEN_TIMEOUT)`` seconds."""
+        self.close()
+        cfg = self.config
+        if cfg.certificate is None and not self._told:
+            print(NO_SECURITY, file=sys.stderr, flush=True)
+            self._told = True
+        loop = asyncio.new_event_loop()
+        client = Client(self.url, timeout=max(self.timeout, 1.0))
+        try:
+            loop.run_until_complete(
+                asyncio.wait_for(self._connect(client), max(self.timeout, OPEN_TIMEOUT))
+            )
+        except BaseException as exc:
+            self._teardown(loop, client, graceful=False)
+            if isinstance(exc, PlantIOError):
+                raise
+            if not isinstance(exc, Exception):
+                raise
+            kind = "disconnected" if _kind(exc) == "timeout" else _kind(exc)
+            raise PlantIOError(kind, f"{self.url}: {_describe(exc)}") from None
+        self._loop, self._client = loop, client
+        atexit.register(self.close)  # a process that ends without close() ends quietly
+
+    async def _connect(self, client: Client) -> None:
+        cfg = self.config
+        if cfg.certificate is not None and cfg.private_key is not None:
+            uri = _uri_of(cfg.certificate)
+            if uri is not None:
+                client.application_uri = uri
+            await client.set_security(
+                SecurityPolicyBasic256Sha256,
+                cfg.certificate,
+                cfg.private_key,
+                mode=ua.MessageSecurityMode.SignAndEncrypt,
+            )
+        await client.connect()
+
+    def close(self) -> None:
+        """Close the session and the connection; idempotent, bounded by ``CLOSE_TIMEOUT``."""
+        loop, client = self._loop, self._client
+        self._loop = self._client = None
+        atexit.unregister(self.close)
+        if loop is not None:
+            self._teardown(loop, client, graceful=True)
+
+    @staticmethod
+    def _teardown(
+        loop: asyncio.AbstractEventLoop, client: Client | None, *, graceful: bool
+    ) -> None:
+        try:
+            if client is not None and graceful:
+                loop.run_until_complete(asyncio.wait_for(client.disconnect(), CLOSE_TIMEOUT))
+        except Exception:
+            pass  # the server is gone or slow: drop the socket below
+        try:
+            if client is not None:
+                client.disconnect_socket()
+            tasks = asyncio.all_tasks(loop)
+            for t in tasks:
+                t.cancel()
+            if tasks:
+                gathered = asyncio.gather(*tasks, return_exceptions=True)
+                loop.run_until_complete(asyncio.wait_for(gathered, CLOSE_TIMEOUT))
+        except Exception:
+            pass
+        finally:
+            loop.close()
+
+    # -- requests --------------------------------------------------------------------------
+    def _run(self, coro: Coroutine[Any, Any, R], what: str) -> R:
+        loop = self._loop
+        if loop is None:
+            coro.close()
+            raise PlantIOError("disconnected", f"{what}: not connected to {self.url}")
+        try:
+            return loop.run_until_complete(asyncio.wait_for(coro, self.timeout))
+        except Exception as exc:
+            kind = _kind(exc)
+            if kind == "timeout":
+                raise PlantIOError(
+                    kind, f"{what}: no answer in {self.timeout * 1e3:.3g} ms"
+                ) from None
+            raise PlantIOError(kind, f"{what}: {_describe(exc)}") from None
+
+    def read(self, now: float) -> tuple[float, tuple[float, ...]]:
+        """Output (and the state, with ``measures="state"``), read now; ``now`` is unused."""
+        client = self._client
+        if client is None:
+            raise PlantIOError("disconnected", f"read: not connected to {self.url}")
+        values = self._run(
+            client.uaclient.read_attributes(self._read_nodes, ua.AttributeIds.Value), "read"
+        )
+        for node, dv in zip(self._read_nodes, values, strict=True):
+            _check(dv.StatusCode, f"read {node.to_string()}")
+        try:
+            y = float(values[0].Value.Value)  # type: ignore[union-attr]
+            x = (
+                tuple(float(v) for v in values[1].Value.Value)  # type: ignore[union-attr]
+                if len(values) > 1
+                else ()
+            )
+        except (TypeError, ValueError, AttributeError):
+            raise PlantIOError("status", f"read: {self.config.y_node} holds no Double") from None
+        return y, x
+
+    def write(self, u: float, now: float) -> None:
+        """Write ``u`` (a Double) to the action node; records ``(now, u)`` once acknowledged."""
+        client = self._client
+        if client is None:
+            raise PlantIOError("disconnected", f"write: not connected to {self.url}")
+        value = ua.DataValue(ua.Variant(float(u), ua.VariantType.Double))
+        codes = self._run(
+            client.uaclient.write_attributes([self._u], [value], ua.AttributeIds.Value), "write"
+        )
+        _check(codes[0], f"write {self.config.u_node}")
+        self.events.append((now, float(u)))
+
+
+def _describe(exc: BaseException) -> str:
+    if isinstance(exc, ua.UaStatusCodeError):
+        return ua.StatusCode(exc.code).name
+    text = str(exc).strip()
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
