@@ -4,6 +4,7 @@ of a real rig, and the plant of ``experiment --plant-io opcua``)."""
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import signal
 import sys
@@ -84,6 +85,8 @@ def run(args: argparse.Namespace) -> int:
     except RuntimeError as exc:
         twin.stop()
         raise InputError("--listen", "address", f"{args.listen}: {exc}") from None
+    gc.collect()
+    gc.freeze()  # the address space is built: a collection never scans it again
     print(f"dualrate twin: listening on {url}", flush=True)
     if args.opcua_cert is None:
         print(

@@ -5,7 +5,9 @@ It reads the position from one node and writes the action to another (the node i
 :class:`~dualrate.scenarios.plant_io.PlantIOConfig`, by default ``ns=2;s=dualrate.y`` and
 ``ns=2;s=dualrate.u``), and reads the state node only when the sensor measures the state.
 A read is one Read request for all its nodes, a write one Write request of the Value
-attribute alone (a Double, no timestamps, which any server accepts).
+attribute alone (a Double, no timestamps, which any server accepts). A write returns once
+its request is sent (the action takes effect when the server handles it); its answer is
+checked by the next request, so a refused write fails that request.
 
 The asyncua client runs on an event loop of its own that is driven in the caller's thread
 (``run_until_complete`` per request): a request costs no hand-over to another thread, so
@@ -35,11 +37,12 @@ import atexit
 import logging
 import os
 import sys
-from collections.abc import Coroutine
-from typing import Any, TypeVar
+import time
+from typing import Any
 
 from asyncua import Client, ua
 from asyncua.crypto.security_policies import SecurityPolicyBasic256Sha256
+from asyncua.ua.ua_binary import struct_from_binary
 
 from dualrate.runtime.plant_io import PlantIOError
 from dualrate.scenarios.plant_io import PlantIOConfig
@@ -68,8 +71,6 @@ _LINK_CODES = {
     ua.StatusCodes.BadNotConnected,
 }
 """Status codes that mean the link is gone rather than the request refused."""
-
-R = TypeVar("R")
 
 
 def _node(text: str, field: str) -> ua.NodeId:
@@ -133,7 +134,7 @@ class OpcUaPlant:
     Attributes
     ----------
     events : list of (float, float)
-        ``(now, u)`` of every write the server acknowledged, in order.
+        ``(now, u)`` of every write sent, in order.
     """
 
     def __init__(self, config: PlantIOConfig, *, measures: str = "output", timeout: float) -> None:
@@ -161,6 +162,7 @@ class OpcUaPlant:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._client: Client | None = None
         self._told = False
+        self._pending: tuple[asyncio.Future[Any], float] | None = None
         self.events: list[tuple[float, float]] = []
 
     # -- connection ------------------------------------------------------------------------
@@ -206,6 +208,12 @@ class OpcUaPlant:
 
     def close(self) -> None:
         """Close the session and the connection; idempotent, bounded by ``CLOSE_TIMEOUT``."""
+        if self._pending is not None and self._loop is not None:
+            try:
+                self.flush()
+            except PlantIOError:
+                pass  # closing anyway
+        self._pending = None
         loop, client = self._loop, self._client
         self._loop = self._client = None
         atexit.unregister(self.close)
@@ -236,53 +244,101 @@ class OpcUaPlant:
             loop.close()
 
     # -- requests --------------------------------------------------------------------------
-    def _run(self, coro: Coroutine[Any, Any, R], what: str) -> R:
+    def _protocol(self) -> Any:
+        client = self._client
+        protocol = None if client is None else client.uaclient.protocol
+        if protocol is None:
+            raise ConnectionError("connection is not open")
+        return protocol
+
+    @staticmethod
+    def _results(protocol: Any, data: Any, response_type: Any) -> Any:
+        protocol.check_answer(data, "")  # a ServiceFault raises its status
+        response = struct_from_binary(response_type, data)
+        response.ResponseHeader.ServiceResult.check()
+        return response.Results
+
+    async def _acknowledged(self) -> None:
+        """Wait for the last write's answer (until its own deadline); raise if refused."""
+        if self._pending is None:
+            return
+        future, deadline = self._pending
+        self._pending = None
+        try:
+            data = await asyncio.wait_for(future, max(0.0, deadline - time.monotonic()))
+            codes = self._results(self._protocol(), data, ua.WriteResponse)
+        except Exception as exc:
+            raise _fault(exc, "write (answered at the next request)", self.timeout) from None
+        _check(codes[0], f"write {self.config.u_node}")
+
+    async def _read(self, request: Any) -> Any:
+        await self._acknowledged()
+        protocol = self._protocol()
+        data = await protocol._send_request(request, self.timeout)
+        return self._results(protocol, data, ua.ReadResponse)
+
+    async def _send_write(self, request: Any) -> asyncio.Future[Any]:
+        await self._acknowledged()
+        future: asyncio.Future[Any] = self._protocol()._send_request(request, self.timeout)
+        return future
+
+    def _run(self, coro: Any, what: str) -> Any:
         loop = self._loop
         if loop is None:
             coro.close()
             raise PlantIOError("disconnected", f"{what}: not connected to {self.url}")
         try:
             return loop.run_until_complete(asyncio.wait_for(coro, self.timeout))
+        except PlantIOError:
+            raise
         except Exception as exc:
-            kind = _kind(exc)
-            if kind == "timeout":
-                raise PlantIOError(
-                    kind, f"{what}: no answer in {self.timeout * 1e3:.3g} ms"
-                ) from None
-            raise PlantIOError(kind, f"{what}: {_describe(exc)}") from None
+            raise _fault(exc, what, self.timeout) from None
 
     def read(self, now: float) -> tuple[float, tuple[float, ...]]:
-        """Output (and the state, with ``measures="state"``), read now; ``now`` is unused."""
-        client = self._client
-        if client is None:
-            raise PlantIOError("disconnected", f"read: not connected to {self.url}")
-        values = self._run(
-            client.uaclient.read_attributes(self._read_nodes, ua.AttributeIds.Value), "read"
-        )
+        """Output (and the state, with ``measures="state"``), read now; ``now`` is unused.
+
+        It first waits for the answer to the last write, if it has not come yet."""
+        request = ua.ReadRequest()
+        request.Parameters.NodesToRead = [
+            ua.ReadValueId(NodeId=n, AttributeId=ua.AttributeIds.Value) for n in self._read_nodes
+        ]
+        values = self._run(self._read(request), "read")
         for node, dv in zip(self._read_nodes, values, strict=True):
             _check(dv.StatusCode, f"read {node.to_string()}")
         try:
-            y = float(values[0].Value.Value)  # type: ignore[union-attr]
-            x = (
-                tuple(float(v) for v in values[1].Value.Value)  # type: ignore[union-attr]
-                if len(values) > 1
-                else ()
-            )
+            y = float(values[0].Value.Value)
+            x = tuple(float(v) for v in values[1].Value.Value) if len(values) > 1 else ()
         except (TypeError, ValueError, AttributeError):
             raise PlantIOError("status", f"read: {self.config.y_node} holds no Double") from None
         return y, x
 
     def write(self, u: float, now: float) -> None:
-        """Write ``u`` (a Double) to the action node; records ``(now, u)`` once acknowledged."""
-        client = self._client
-        if client is None:
-            raise PlantIOError("disconnected", f"write: not connected to {self.url}")
+        """Send ``u`` (a Double, the Value alone) to the action node and record ``(now, u)``.
+
+        Returns once the request is on the wire: the action takes effect when the server
+        handles it, and waiting for its answer would only delay the loop by the return
+        trip. The answer is checked by the next request (read or write) or :meth:`close`,
+        which raise :class:`PlantIOError` for a refused or unanswered write."""
+        request = ua.WriteRequest()
         value = ua.DataValue(ua.Variant(float(u), ua.VariantType.Double))
-        codes = self._run(
-            client.uaclient.write_attributes([self._u], [value], ua.AttributeIds.Value), "write"
-        )
-        _check(codes[0], f"write {self.config.u_node}")
+        request.Parameters.NodesToWrite = [
+            ua.WriteValue(NodeId=self._u, AttributeId=ua.AttributeIds.Value, Value=value)
+        ]
+        future = self._run(self._send_write(request), "write")
+        self._pending = (future, time.monotonic() + self.timeout)
         self.events.append((now, float(u)))
+
+    def flush(self) -> None:
+        """Wait for the answer to the last write; :class:`PlantIOError` if it was refused."""
+        if self._pending is not None:
+            self._run(self._acknowledged(), "write")
+
+
+def _fault(exc: BaseException, what: str, timeout: float) -> PlantIOError:
+    kind = _kind(exc)
+    if kind == "timeout":
+        return PlantIOError(kind, f"{what}: no answer in {timeout * 1e3:.3g} ms")
+    return PlantIOError(kind, f"{what}: {_describe(exc)}")
 
 
 def _describe(exc: BaseException) -> str:
