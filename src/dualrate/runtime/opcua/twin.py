@@ -18,9 +18,11 @@ request's transit, a fraction of the read round trip. Scenario time runs through
 is the first write of any axis (the plant rests until then, and a plant at rest does not
 depend on when it rests), which a local makes at its own scenario time 0.
 
-The twin logs one row per write, ``t,u,y`` (with an ``axis`` column after ``t`` when there
-are several axes): scenario time, the action written, and the position at that instant,
-flushed row by row.
+The twin logs one row per write, ``t,u,y,wall`` (with an ``axis`` column after ``t`` when
+there are several axes): scenario time, the action written, the position at that instant,
+and the instant on the host's monotonic clock (``time.monotonic``, shared by the processes
+of one host: a local's ``mono_start`` places the writes on its own scenario time), flushed
+row by row.
 
 Examples
 --------
@@ -92,7 +94,7 @@ class Twin:
     time_scale : float
         Wall seconds per scenario second.
     log : path or None
-        CSV of the writes (``t,u,y``; ``t,axis,u,y`` with several axes).
+        CSV of the writes (``t,u,y,wall``; ``t,axis,u,y,wall`` with several axes).
     certificate, private_key : str or None
         With both, the server offers only Basic256Sha256 with SignAndEncrypt.
 
@@ -138,14 +140,16 @@ class Twin:
         return t if t == t else 0.0  # nan before the first write
 
     def _on_write(self, axis: _Axis, value: Any) -> None:
+        wall = self.clock.mono()
         if self.clock.start != self.clock.start:
-            self.clock.start = self.clock.mono()
-        t = self.now()
+            self.clock.start = wall
+        t = self.clock.to_scenario(wall)
         u = float(value.Value.Value)
         y = axis.sim.read(t)[0]
         axis.sim.write(u, t)
         if self._log is not None:
-            cols = [f"{t:.9f}", *([axis.name] if len(self.axes) > 1 else []), repr(u), repr(y)]
+            axis_col = [axis.name] if len(self.axes) > 1 else []
+            cols = [f"{t:.9f}", *axis_col, repr(u), repr(y), f"{wall:.9f}"]
             self._log.write(",".join(cols) + "\n")
             self._log.flush()
 
@@ -227,7 +231,7 @@ class Twin:
         cannot start raises ``OSError`` (e.g. the port is taken) or ``RuntimeError``."""
         if self._log_path is not None:
             self._log = open(self._log_path, "w")
-            self._log.write("t,axis,u,y\n" if len(self.axes) > 1 else "t,u,y\n")
+            self._log.write("t,axis,u,y,wall\n" if len(self.axes) > 1 else "t,u,y,wall\n")
             self._log.flush()
         self._thread = threading.Thread(target=self._main, name="dualrate-twin", daemon=True)
         self._thread.start()
