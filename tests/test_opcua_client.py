@@ -90,8 +90,9 @@ def test_the_local_drives_a_plain_server_at_every_fast_instant(tmp_path: Path) -
     """``dualrate local --plant-io opcua`` (DI-P, with a remote over UDP) against the plain
     server: a write reaches the server within a quarter period of at least 95 % of the
     fast instants k T of the run (on the server's own clock, whose 0 is its first write,
-    which the local makes at its t = 0), and the loop tracks the reference: over the last second |y - r| is within 5 %
-    of the 0.05 m step (the dead zone of the experiment's plant leaves a small offset)."""
+    which the local makes at its t = 0), and the loop tracks the reference: over the last
+    second |y - r| is within 5 % of the 0.05 m step (the dead zone of the experiment's
+    plant leaves a small offset)."""
     sc = load_scenario("experiment")
     scale, duration = 0.5, 6.0
     T = sc.config.timing.T
