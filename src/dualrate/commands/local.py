@@ -129,7 +129,7 @@ def run(args: argparse.Namespace) -> int:
         from dualrate.runtime.opcua.client import OpcUaPlant
 
         cfg = replace(sc.plant_io, kind="opcua", url=args.opcua_url)
-        wall = (cfg.timeout or sc.config.timing.T / 2) * args.time_scale
+        wall = (cfg.timeout or 2 * sc.config.timing.T) * args.time_scale
         plant = OpcUaPlant(cfg, measures=sc.sensor.measures, timeout=wall)
         try:
             plant.open()
