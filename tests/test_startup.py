@@ -1,4 +1,4 @@
-"""Start-up: ``--help`` imports neither python-control, scipy.signal nor matplotlib.
+"""Start-up: ``--help`` imports neither python-control, scipy.signal, matplotlib nor asyncua.
 
 Each case runs in a fresh interpreter (a subprocess), since this test process has long
 imported everything. A behaviour test, not a timing test: ``benchmarks/startup.py`` times.
@@ -15,7 +15,7 @@ import pytest
 
 import dualrate.commands
 
-HEAVY = ("control", "scipy.signal", "matplotlib")
+HEAVY = ("control", "scipy.signal", "matplotlib", "asyncua")
 COMMANDS = sorted(
     m.name.replace("_", "-") for m in pkgutil.iter_modules(dualrate.commands.__path__)
 )
