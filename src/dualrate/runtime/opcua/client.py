@@ -60,6 +60,9 @@ OPEN_TIMEOUT = 3.0
 CLOSE_TIMEOUT = 0.5
 """Wall seconds :meth:`OpcUaPlant.close` waits for the server to close the session."""
 
+WATCHDOG = 60.0
+"""Seconds between asyncua's own health probes of the connection."""
+
 _LINK_CODES = {
     ua.StatusCodes.BadConnectionClosed,
     ua.StatusCodes.BadSecureChannelClosed,
@@ -176,7 +179,9 @@ class OpcUaPlant:
             print(NO_SECURITY, file=sys.stderr, flush=True)
             self._told = True
         loop = asyncio.new_event_loop()
-        client = Client(self.url, timeout=max(self.timeout, 1.0))
+        # The loop's own reads and writes show whether the server is there: asyncua's health
+        # probe (a read every second by default) would only share the channel with them.
+        client = Client(self.url, timeout=max(self.timeout, 1.0), watchdog_intervall=WATCHDOG)
         try:
             loop.run_until_complete(
                 asyncio.wait_for(self._connect(client), max(self.timeout, OPEN_TIMEOUT))
