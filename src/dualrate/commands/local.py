@@ -123,6 +123,8 @@ def run(args: argparse.Namespace) -> int:
     if key is None:
         print("dualrate local: --insecure: packets are NOT authenticated", file=sys.stderr)
     plant: Any = SimulatedPlant(sc.plant())
+    if args.plant_io not in ("sim", "opcua"):
+        raise InputError("--plant-io", "plant_io", "must be sim or opcua")
     if args.plant_io == "opcua":  # provisional: see --plant-io
         from dataclasses import replace
 
