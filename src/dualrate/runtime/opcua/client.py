@@ -212,7 +212,8 @@ class OpcUaPlant:
         await client.connect()
 
     def close(self) -> None:
-        """Close the session and the connection; idempotent, bounded by ``CLOSE_TIMEOUT``."""
+        """Close the session and the connection; idempotent. It waits at most ``timeout``
+        for the last write's answer, then twice ``CLOSE_TIMEOUT`` for the server."""
         if self._pending is not None and self._loop is not None:
             try:
                 self.flush()
