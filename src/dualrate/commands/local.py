@@ -110,17 +110,12 @@ def write_fine_log(path: str | Path, sc: Scenario, report: LocalReport, duration
     (the writes that reached the device, through the scenario's plant)."""
     import numpy as np
 
-    from dualrate.runtime.plant_io import trajectory
+    from dualrate.runtime.plant_io import write_trajectory_csv
 
     tm = sc.config.timing
     n = min(tm.steps(duration), len(report.records) * tm.steps_per_period)
     t = np.arange(n, dtype=np.float64) * tm.t
-    y, u = trajectory(sc.plant(), report.events, t)
-    r = np.array([sc.reference(float(v)) for v in t])
-    with open(path, "w") as f:
-        f.write("t,r,y,u\n")
-        for row in zip(t, r, y, u, strict=True):
-            f.write(",".join(f"{v:.9g}" for v in row) + "\n")
+    write_trajectory_csv(path, sc.plant(), sc.reference, report.events, t)
 
 
 def run(args: argparse.Namespace) -> int:
