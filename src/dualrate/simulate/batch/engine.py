@@ -21,6 +21,7 @@ Examples
 from __future__ import annotations
 
 import math
+import pickle
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
@@ -45,6 +46,25 @@ class PeriodResponse:
     XT: FloatArray
     BT: FloatArray
     window: tuple[int, int, IntArray, FloatArray] | None
+
+
+@dataclass(frozen=True)
+class NominalRun:
+    """The nominal loop's output and commanded action at every basic period ``(n_steps,)``,
+    and the output's extremes: the same for every run, since nominal sees no network."""
+
+    y: FloatArray
+    u: FloatArray
+    ymax: float
+    ymin: float
+
+
+class _Buffers:
+    """A block's output samples and its gather, ``(L N, runs)`` each, reused every period."""
+
+    def __init__(self, LN: int, nb: int) -> None:
+        self.y = np.empty((LN, nb))
+        self.gather = np.empty((LN, nb))
 
 
 class BatchEngine:
@@ -83,12 +103,33 @@ class BatchEngine:
         self.TabT = np.ascontiguousarray(self.Tab.T)
         self.actuate = actuator_fn(plant)
         self._tails: dict[int, FloatArray] = {}
+        self._nominal: NominalRun | None = None
         H = system.config.horizon
         NT = tm.NT
         # r(k NT) at index k + 1, k = -1 .. n_periods + H - 1
         self.refs = np.array(
             [float(system.reference(k * NT)) for k in range(-1, self.n_periods + H + 1)]
         )
+
+    def nominal(self) -> NominalRun:
+        """The nominal run (:class:`NominalRun`), simulated on the first call: it sees no
+        network and no sensor draws (``Realisation.ideal``: ``z = 0``)."""
+        if self._nominal is None:
+            lane = Lane(self, "nominal", 1)
+            lane.start_at_rest()
+            LN, n_steps = self.LN, self.n_steps
+            y, u = np.empty(n_steps), np.empty(n_steps)
+            u_buf = np.empty((LN, 1))
+            no_loss = np.zeros(1, dtype=bool)
+            zero_tau = np.zeros(1, dtype=np.int64)
+            for k in range(self.n_periods):
+                lo = k * LN
+                width = min(LN, n_steps - lo)
+                out = lane.period(k, no_loss, no_loss, zero_tau, u_buf)
+                y[lo : lo + width] = self._samples(self._response(lane, *out))[:width, 0]
+                u[lo : lo + width] = u_buf[:width, 0]
+            self._nominal = NominalRun(y, u, float(y.max()), float(y.min()))
+        return self._nominal
 
     def _response(
         self, lane: Lane, dW: FloatArray, dP: FloatArray, n_pkt: IntArray
@@ -128,16 +169,22 @@ class BatchEngine:
         return PeriodResponse(XT, BT, window)
 
     def _samples(
-        self, resp: PeriodResponse, sl: slice = slice(None), out: FloatArray | None = None
+        self, resp: PeriodResponse, sl: slice = slice(None), bufs: _Buffers | None = None
     ) -> FloatArray:
-        """Output samples ``(L N, runs of sl)`` of a period's response."""
+        """Output samples ``(L N, runs of sl)`` of a period's response (in ``bufs``, if
+        given, of as many runs)."""
         XT = resp.XT[:, sl]
-        if out is not None:
-            out = out[:, : XT.shape[1]]
+        nb = XT.shape[1]
+        if bufs is None:
+            bufs = _Buffers(self.LN, nb)
+        out, gather = bufs.y[:, :nb], bufs.gather[:, :nb]
         Y = np.matmul(resp.BT, XT, out=out)
         if resp.window is not None:
             n_lo, n_hi, rows, dP = resp.window
-            Y[n_lo:n_hi] += self.TabT[n_lo:n_hi, rows[sl]] * dP[sl]
+            # Y[n_lo:n_hi] += TabT[n_lo:n_hi, rows] * dP, the gather by take, in place
+            g = np.take(self.TabT[n_lo:n_hi], rows[sl], axis=1, out=gather[: n_hi - n_lo])
+            np.multiply(g, dP[sl], out=g)
+            np.add(Y[n_lo:n_hi], g, out=Y[n_lo:n_hi])
         return Y
 
     def _tail(self, n_hi: int) -> FloatArray:
@@ -181,34 +228,25 @@ class BatchEngine:
             raise ValueError(
                 f"realisation: {realisation.n_periods} periods, the duration needs {self.n_periods}"
             )
-        # Nominal sees no network, so it is the same for every run: simulated once.
-        lanes = [Lane(self, n, 1 if n == "nominal" else R) for n in names]
+        nominal = self.nominal()
+        lanes = [Lane(self, n, R) for n in names[1:]]
         for lane in lanes:
             lane.start_at_rest()
-        nom, others = lanes[0], lanes[1:]
         LN, n_steps = self.LN, self.n_steps
         ys = {n: np.empty((R, n_steps)) for n in names} if keep_y else {}
-        us = {lane.name: np.empty((lane.R, n_steps)) for lane in lanes} if keep_y else {}
-        u_bufs = {lane.name: np.empty((LN, lane.R)) for lane in lanes} if keep_y else {}
-        y_nominal = np.empty(n_steps)
-        no_loss = np.zeros(1, dtype=bool)
-        zero_tau = np.zeros(1, dtype=np.int64)
+        us = {lane.name: np.empty((R, n_steps)) for lane in lanes} if keep_y else {}
+        u_bufs = {lane.name: np.empty((LN, R)) for lane in lanes} if keep_y else {}
         n_tau_all = arrivals(self.tm, realisation.tau)
         blocks = [slice(a, min(R, a + block)) for a in range(0, R, block)]
-        bufs: dict[int, tuple[FloatArray, FloatArray]] = {}
+        bufs = {nb: _Buffers(LN, nb) for nb in {sl.stop - sl.start for sl in blocks}}
         ones = np.ones(LN)
         for k in range(self.n_periods):
             lo = k * LN
             width = min(LN, n_steps - lo)
             cols = slice(lo, lo + width)
-            # Nominal sees no network and no sensor draws (Realisation.ideal): z = 0.
-            nom_out = nom.period(k, no_loss, no_loss, zero_tau, u_bufs.get("nominal"))
-            y_nom = self._samples(self._response(nom, *nom_out))[:width]
-            y_nominal[cols] = y_nom[:, 0]
-            nom.ymax = np.maximum(nom.ymax, y_nom.max(axis=0))
-            nom.ymin = np.minimum(nom.ymin, y_nom.min(axis=0))
+            y_nom = nominal.y[cols, None]
             responses = []
-            for lane in others:
+            for lane in lanes:
                 lr, rl, nt = realisation.lr_lost[:, k], realisation.rl_lost[:, k], n_tau_all[:, k]
                 out = lane.period(k, lr, rl, nt, u_bufs.get(lane.name), realisation.z(k))
                 responses.append(self._response(lane, *out))
@@ -216,37 +254,33 @@ class BatchEngine:
                 for lane in lanes:
                     us[lane.name][:, cols] = u_bufs[lane.name][:width].T
             for sl in blocks:
-                nb = sl.stop - sl.start
-                if nb not in bufs:
-                    bufs[nb] = (np.empty((LN, nb)), np.empty((LN, nb)))
-                y_s, diff = bufs[nb]
-                for lane, resp in zip(others, responses, strict=True):
+                b = bufs[sl.stop - sl.start]
+                for lane, resp in zip(lanes, responses, strict=True):
                     # Samples are rows, runs are columns: the reductions run along rows.
-                    Y = self._samples(resp, sl, out=y_s)[:width]
+                    Y = self._samples(resp, sl, b)[:width]
                     if keep_y:
                         ys[lane.name][sl, cols] = Y.T
                     mx, mn = lane.ymax[sl], lane.ymin[sl]
                     np.maximum(mx, Y.max(axis=0), out=mx)
                     np.minimum(mn, Y.min(axis=0), out=mn)
-                    D = np.subtract(Y, y_nom, out=diff[:width])
+                    D = np.subtract(Y, y_nom, out=Y)  # Y is not needed any more
                     np.abs(D, out=D)
                     lane.E[sl] += ones[:width] @ D  # column sums, by BLAS
             if progress is not None:
                 progress(R / self.n_periods)
         if keep_y:
-            ys["nominal"][:] = y_nominal
-            us["nominal"] = np.broadcast_to(us["nominal"], (R, n_steps)).copy()
-        res = BatchResult(steps=n_steps * (1 + R * len(others)), y=ys, u=us)
-        nom.E = np.zeros(R)
-        nom.ymax = np.broadcast_to(nom.ymax, (R,)).copy()
-        nom.ymin = np.broadcast_to(nom.ymin, (R,)).copy()
-        for lane in lanes:
-            res.E[lane.name] = lane.E
-            res.O[lane.name] = np.maximum(
-                np.abs(lane.ymax - nom.ymax), np.abs(lane.ymin - nom.ymin)
-            )
-            res.ymax[lane.name] = lane.ymax
-            res.ymin[lane.name] = lane.ymin
+            ys["nominal"][:] = nominal.y
+            us["nominal"] = np.broadcast_to(nominal.u, (R, n_steps)).copy()
+        res = BatchResult(steps=n_steps * (1 + R * len(lanes)), y=ys, u=us)
+        nom_max = np.full(R, nominal.ymax)
+        nom_min = np.full(R, nominal.ymin)
+        metrics = [("nominal", np.zeros(R), nom_max, nom_min)]
+        metrics += [(lane.name, lane.E, lane.ymax, lane.ymin) for lane in lanes]
+        for name, E, ymax, ymin in metrics:
+            res.E[name] = E
+            res.O[name] = np.maximum(np.abs(ymax - nom_max), np.abs(ymin - nom_min))
+            res.ymax[name] = ymax
+            res.ymin[name] = ymin
         for name in names:
             res.J1[name] = relative_index_runs(res.E[name], res.E["dd-np"])
             res.J2[name] = relative_index_runs(res.O[name], res.O["dd-np"])
@@ -285,7 +319,7 @@ def simulate_batch(
     """
     if chunk < 1:
         raise ValueError("chunk: must be positive")
-    engine = BatchEngine(system, duration)
+    engine = _engine(system, duration)
     out = BatchResult()
     # One core per engine: the products are small, and BLAS threads only contend.
     with threadpool_limits(limits=1, user_api="blas"):
@@ -294,6 +328,24 @@ def simulate_batch(
                 engine.run(strategies, realisation.select(sl), keep_y=keep_y, progress=progress)
             )
     return out
+
+
+_LAST: tuple[bytes, BatchEngine] | None = None
+"""The last engine :func:`simulate_batch` built, with its key."""
+
+
+def _engine(system: System, duration: float) -> BatchEngine:
+    """The engine of ``(system, duration)``, reused from the last call when they are the same
+    (the same pickle): the chunks of a Monte Carlo, each a task of its own, then share the
+    matrices and the nominal run."""
+    global _LAST
+    try:
+        key = pickle.dumps((system, duration))
+    except (pickle.PicklingError, TypeError, AttributeError):
+        return BatchEngine(system, duration)
+    if _LAST is None or _LAST[0] != key:
+        _LAST = (key, BatchEngine(system, duration))
+    return _LAST[1]
 
 
 def _chunks(n: int, size: int) -> Iterator[slice]:
