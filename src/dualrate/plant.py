@@ -85,7 +85,7 @@ class Actuation:
         if self.compensation and dz:
             v = v + np.sign(v) * dz
         if self.saturation is not None:
-            v = np.clip(v, -self.saturation, self.saturation)
+            v = np.minimum(np.maximum(v, -self.saturation), self.saturation)  # np.clip's
         if dz:
             inside = np.abs(v) <= dz
             if self.dead_zone_model == "shift":

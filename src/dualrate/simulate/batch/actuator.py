@@ -84,7 +84,7 @@ class BatchActuator:
         width = self.stored_u.shape[1]
         i = k - self.stored_k
         valid = (i >= 1) & (i < width)
-        est = self.stored_u[self.rows, np.clip(i, 0, width - 1)]
+        est = self.stored_u[self.rows, np.minimum(np.maximum(i, 0), width - 1)]
         return est, valid
 
     def _fallback(self, mask: BoolArray, now: float) -> None:

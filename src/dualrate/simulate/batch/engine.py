@@ -159,12 +159,12 @@ class BatchEngine:
                 # From n_hi on the packet's input change acts through the state at n_hi:
                 # C Gam[l - n] = C A^(l - n_hi) Gam[n_hi - n] + C Gam[l - n_hi].
                 idx = np.maximum(n_hi - n_pkt, 0)
-                np.multiply(self.GamT[:, idx], dP, out=XT[nx + nf : 2 * nx + nf])
+                np.multiply(np.take(self.GamT, idx, axis=1), dP, out=XT[nx + nf : 2 * nx + nf])
                 XT[-1] = dP
                 BT = np.concatenate([BT, self._tail(n_hi)], axis=1)
         xT = self.Apow @ lane.xT + lane.gamT_fixed @ dW
         if window is not None:
-            xT += self.GamT[:, LN - np.minimum(n_pkt, LN)] * dP
+            xT += np.take(self.GamT, LN - np.minimum(n_pkt, LN), axis=1) * dP
         lane.xT = xT
         return PeriodResponse(XT, BT, window)
 

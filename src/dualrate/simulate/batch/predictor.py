@@ -62,7 +62,7 @@ class BatchPredictor:
         a = u_pi
         for j in range(self.config.timing.N):
             a = self.slot(j, u_pi, u_pi_prev)
-            x = x @ self.AT + self.bT * self.act(a)[:, None]
+            x = x @ self.AT + _outer(self.bT, self.act(a))
         return x, a
 
     def _period_dd(
@@ -80,14 +80,14 @@ class BatchPredictor:
         seg = self.seg
         n = min(n_hold, tm.steps_per_period)
         if n > 0:
-            x = x @ seg.Apow[n].T + seg.Gam[n] * self.act(u_held)[:, None]
+            x = x @ seg.Apow[n].T + _outer(seg.Gam[n], self.act(u_held))
         a = u_held
         for j in range(tm.N):
             lo, hi = max(j * tm.L, n_hold), (j + 1) * tm.L
             if hi <= lo:
                 continue
             a = slot(j, u_pi, u_pi_prev)
-            x = x @ seg.Apow[hi - lo].T + seg.Gam[hi - lo] * self.act(a)[:, None]
+            x = x @ seg.Apow[hi - lo].T + _outer(seg.Gam[hi - lo], self.act(a))
         return x, a
 
     def predict(
@@ -127,3 +127,9 @@ class BatchPredictor:
             out_h[:, i - 1] = held
             prev, cur, err = cur, u_next, e_next
         return out_u, out_y, out_x, out_h
+
+
+def _outer(b: FloatArray, a: FloatArray) -> FloatArray:
+    """``b * a[:, None]``, ``(R, nx)``, the same products made along the runs (a view of
+    ``(nx, R)``): a broadcast along an axis of ``nx`` elements runs ``R`` short loops."""
+    return (b[:, None] * a).T
