@@ -158,6 +158,15 @@ class Segments:
         CG = Gam @ d.C[0]
         return cls(Apow, Gam, CA, CG)
 
+    @cached_property
+    def rows(self) -> tuple[list[tuple[tuple[float, ...], ...]], list[tuple[float, ...]]]:
+        """``Apow`` and ``Gam`` as nested tuples of floats, for plain float arithmetic
+        (:class:`dualrate.prediction.Predictor`); made once per segments."""
+        return (
+            [tuple(map(tuple, a)) for a in self.Apow.tolist()],
+            [tuple(g) for g in self.Gam.tolist()],
+        )
+
     def advance(self, x: FloatArray, u: float, n: int) -> tuple[FloatArray, FloatArray]:
         """Outputs at the ``n`` instants of the interval and the state after it."""
         y = self.CA[:n] @ x + self.CG[:n] * u
@@ -324,6 +333,22 @@ class Plant:
 
     @cached_property
     def _discretisations(self) -> dict[float, Discrete]:
+        return {}
+
+    def segments(self, dt: float, n_max: int) -> Segments:
+        """:meth:`Segments.build` of :meth:`discretise` at ``dt`` up to ``n_max`` periods,
+        built once per plant and remembered (its arrays are read-only, since every
+        simulation of the plant shares them)."""
+        cache = self._segments
+        seg = cache.get((dt, n_max))
+        if seg is None:
+            seg = cache[dt, n_max] = Segments.build(self.discretise(dt), n_max)
+            for a in (seg.Apow, seg.Gam, seg.CA, seg.CG):
+                a.setflags(write=False)
+        return seg
+
+    @cached_property
+    def _segments(self) -> dict[tuple[float, int], Segments]:
         return {}
 
     def actuate(self, u: float | FloatArray) -> float | FloatArray:

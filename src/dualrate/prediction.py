@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 from dualrate.config import ControllerConfig
 from dualrate.controllers.pd import PDKind
-from dualrate.plant import FloatArray, Plant, Segments
+from dualrate.plant import FloatArray, Plant
 
 
 @dataclass(frozen=True)
@@ -82,7 +82,7 @@ class Predictor:
         self.kind = kind
         tm = config.timing
         self._fast = model.discretise(tm.T)
-        self._seg = Segments.build(model.discretise(tm.t), tm.steps_per_period)
+        self._seg = model.segments(tm.t, tm.steps_per_period)
         self._actuate = model.actuate if config.predict_nonlinearities else (lambda u: u)
         self._pd = config.pd()
         self._pd_mode = config.pd(config.tau_mode)
@@ -94,8 +94,7 @@ class Predictor:
         self._fA = _rows(self._fast.A)
         self._fb = tuple(float(v) for v in self._fast.B[:, 0])
         self._fC = tuple(float(v) for v in self._fast.C[0])
-        self._sA = [_rows(a) for a in self._seg.Apow]
-        self._sG = [tuple(float(v) for v in g) for g in self._seg.Gam]
+        self._sA, self._sG = self._seg.rows
         self._N, self._L, self._LN = tm.N, tm.L, tm.steps_per_period
 
     def _period_di(

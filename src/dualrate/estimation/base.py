@@ -49,7 +49,7 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 
 from dualrate.config import Timing
-from dualrate.plant import FloatArray, Plant, Segments
+from dualrate.plant import FloatArray, Plant
 from dualrate.sensing import Sensor
 
 Piece = tuple[int, float]
@@ -111,7 +111,7 @@ class StateEstimator(ABC):
         self.sensor = sensor
         self._LN = timing.steps_per_period
         d = model.discretise(timing.t)
-        self._seg = Segments.build(d, self._LN)
+        self._seg = model.segments(timing.t, self._LN)
         self._C = d.C[0].copy()
         self._b = d.B[:, 0].copy()
         self._x = np.zeros(model.order)

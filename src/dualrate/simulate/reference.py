@@ -17,6 +17,7 @@ Examples
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -25,7 +26,7 @@ from dualrate.estimation import applied_pieces
 from dualrate.messages import Measurement
 from dualrate.network.realisation import Realisation
 from dualrate.nodes import Action, Actuator, RemoteController, start_at_rest
-from dualrate.plant import Segments
+from dualrate.plant import FloatArray
 from dualrate.references import sample
 from dualrate.simulate.result import SimulationResult
 from dualrate.strategies import BASELINES, get
@@ -78,7 +79,7 @@ def simulate(
     schedule = act.schedule
     sensor = system.sensor
     plant = system.plant
-    seg = Segments.build(plant.discretise(tm.t), LN)
+    seg = plant.segments(tm.t, LN)
     C = plant.discretise(tm.t).C[0]
     x = np.zeros(plant.order)
     y = np.empty(n_periods * LN)
@@ -118,8 +119,7 @@ def simulate(
         u[base + pos : base + LN] = act.value
         sources.append(act.source)
 
-    t = np.arange(n_steps, dtype=np.float64) * tm.t
-    r = sample(system.reference, t)
+    t, r = _time_and_reference(system.reference, n_steps, tm.t)
     return SimulationResult(
         strategy,
         t,
@@ -132,6 +132,33 @@ def simulate(
         states,
         estimates,
     )
+
+
+_SAMPLED: dict[tuple[Callable[[float], float], int, float], tuple[FloatArray, FloatArray]] = {}
+"""The last results of :func:`_time_and_reference`."""
+
+
+def _time_and_reference(
+    reference: Callable[[float], float], n_steps: int, dt: float
+) -> tuple[FloatArray, FloatArray]:
+    """The instants ``l t`` and the reference at them, sampled once per reference and
+    length, read-only (every simulation of it shares them); an unhashable reference is
+    sampled each time."""
+    key = (reference, n_steps, dt)
+    try:
+        hit = _SAMPLED.get(key)
+    except TypeError:
+        t = np.arange(n_steps, dtype=np.float64) * dt
+        return t, sample(reference, t)
+    if hit is None:
+        t = np.arange(n_steps, dtype=np.float64) * dt
+        hit = (t, sample(reference, t))
+        for a in hit:
+            a.setflags(write=False)
+        if len(_SAMPLED) >= 8:
+            _SAMPLED.clear()
+        _SAMPLED[key] = hit
+    return hit
 
 
 def _baseline(system: System, name: str, duration: float) -> SimulationResult:

@@ -21,14 +21,13 @@ Examples
 from __future__ import annotations
 
 import math
-import pickle
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from dualrate.plant import FloatArray, Segments
+from dualrate.plant import FloatArray
 from dualrate.simulate.batch.arrays import IntArray, actuator_fn
 from dualrate.simulate.batch.lanes import Lane, arrivals
 from dualrate.simulate.batch.realisation import BatchRealisation
@@ -90,7 +89,7 @@ class BatchEngine:
         plant = system.plant
         d = plant.discretise(tm.t)
         self.nx = plant.order
-        seg = Segments.build(d, LN)
+        seg = plant.segments(tm.t, LN)
         self.C = d.C[0].copy()
         self.Apow = seg.Apow[LN].copy()
         self.Gam = seg.Gam  # (LN+1, nx)
@@ -330,22 +329,25 @@ def simulate_batch(
     return out
 
 
-_LAST: tuple[bytes, BatchEngine] | None = None
-"""The last engine :func:`simulate_batch` built, with its key."""
+_LAST: tuple[System, float, BatchEngine] | None = None
+"""The last engine :func:`simulate_batch` built, with its system and duration."""
 
 
 def _engine(system: System, duration: float) -> BatchEngine:
-    """The engine of ``(system, duration)``, reused from the last call when they are the same
-    (the same pickle): the chunks of a Monte Carlo, each a task of its own, then share the
-    matrices and the nominal run."""
+    """The engine of ``(system, duration)``, reused from the last call when they are equal
+    (a frozen dataclass compares its fields): the chunks of a Monte Carlo, each a task of
+    its own, then share the matrices and the nominal run."""
     global _LAST
-    try:
-        key = pickle.dumps((system, duration))
-    except (pickle.PicklingError, TypeError, AttributeError):
-        return BatchEngine(system, duration)
-    if _LAST is None or _LAST[0] != key:
-        _LAST = (key, BatchEngine(system, duration))
-    return _LAST[1]
+    if _LAST is not None and _LAST[1] == duration:
+        try:
+            same = bool(_LAST[0] == system)
+        except (TypeError, ValueError):  # a field without a plain ==
+            same = False
+        if same:
+            return _LAST[2]
+    engine = BatchEngine(system, duration)
+    _LAST = (system, duration, engine)
+    return engine
 
 
 def _chunks(n: int, size: int) -> Iterator[slice]:

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dualrate.estimation import DifferenceEstimator, KalmanEstimator, StateEstimator
-from dualrate.plant import FloatArray, Segments
+from dualrate.plant import FloatArray
 from dualrate.simulate.batch.arrays import BoolArray, IntArray
 
 
@@ -98,7 +98,7 @@ class BatchEstimator(ABC):
         model, tm = scalar.model, scalar.timing
         self.LN = LN = tm.steps_per_period
         d = model.discretise(tm.t)
-        seg = Segments.build(d, LN)  # as StateEstimator.__init__
+        seg = model.segments(tm.t, LN)  # as StateEstimator.__init__
         self.C = d.C[0].copy()
         self.Apow_T = seg.Apow[LN].T.copy()
         self.Gam = seg.Gam  # (LN + 1, n)

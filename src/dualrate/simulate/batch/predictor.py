@@ -25,7 +25,7 @@ import numpy as np
 
 from dualrate.config import ControllerConfig
 from dualrate.controllers.pd import PDKind
-from dualrate.plant import FloatArray, Plant, Segments
+from dualrate.plant import FloatArray, Plant
 from dualrate.simulate.batch.arrays import actuator_fn, on_arrays
 
 
@@ -45,7 +45,7 @@ class BatchPredictor:
         self.AT = fast.A.T.copy()
         self.bT = fast.B[:, 0].copy()
         self.CT = fast.C[0].copy()
-        self.seg = Segments.build(model.discretise(tm.t), tm.steps_per_period)
+        self.seg = model.segments(tm.t, tm.steps_per_period)
         self.act = actuator_fn(model) if config.predict_nonlinearities else (lambda u: u)
         self.slot = on_arrays(config.pd().slot)
         self.slot_mode = on_arrays(config.pd(config.tau_mode).slot)
