@@ -146,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
     sens = None
     if args.sensing_seeds:
         sens_sc = load_scenario(args.sensing_scenario)
-        sens = sensing.sensing_study(sens_sc, args.sensing_seeds)
+        sens = sensing.sensing_study(sens_sc, args.sensing_seeds, workers=args.workers)
         figures.close(sensing.velocity_figure(sens_sc, out / "figure-velocity.png"))
         (out / "sensing.json").write_text(json.dumps(_clean(sens), indent=2) + "\n")
         t0 = lap("sensing table", t0)

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from dualrate.parallel import run_tasks
 from dualrate.scenarios import Scenario
 from dualrate.simulate import simulate
 from dualrate.simulate.batch import realise_batch, simulate_batch
@@ -53,36 +54,51 @@ def _relative(v: np.ndarray, worst: np.ndarray) -> np.ndarray:
         return np.where(worst > 0, 100.0 - 100.0 * v / worst, np.nan)
 
 
-def sensing_study(sc: Scenario, seeds: int, duration: float | None = None) -> dict[str, Any]:
-    """Run every case over ``seeds`` realisations (seeds ``sc.seed .. sc.seed + seeds - 1``).
+def sensing_study(
+    sc: Scenario, seeds: int, duration: float | None = None, *, workers: int | None = None
+) -> dict[str, Any]:
+    """Run every case over ``seeds`` realisations (seeds ``sc.seed .. sc.seed + seeds - 1``),
+    the cases on ``workers`` processes (:func:`dualrate.parallel.run_tasks`; ``None``: every
+    core).
 
     Returns a JSON-ready dict: ``{"seeds", "quantum", "cases": [{"sensing", "noise_std",
     strategy: {"E"|"O"|"J1"|"J2": describe(...)}}]}``.
     """
     dur = sc.duration if duration is None else duration
     ideal = simulate(_case(sc, None, 0.0).system(), "nominal", duration=dur).y
-    n = sc.n_periods(dur)
     run_seeds = list(range(sc.seed, sc.seed + seeds))
-    t = sc.config.timing.t
-    cases: list[dict[str, Any]] = []
     plan: list[tuple[str | None, float]] = [(None, 0.0)]
     plan += [(e, s) for s in NOISE_LEVELS for e in ESTIMATORS]
-    for estimator, noise_std in plan:
-        v = _case(sc, estimator, noise_std)
-        real = realise_batch(v.network, n, run_seeds, t, sensor=v.sensor)
-        res = simulate_batch(v.system(), ["dd-np", *STRATEGIES], real, duration=dur, keep_y=True)
-        E0, O0 = _indexes(res.y["dd-np"], ideal)
-        row: dict[str, Any] = {"sensing": estimator or "state", "noise_std": noise_std}
-        for name in STRATEGIES:
-            E, O = _indexes(res.y[name], ideal)
-            row[name] = {
-                "E": describe(E),
-                "O": describe(O),
-                "J1": describe(_relative(E, E0)),
-                "J2": describe(_relative(O, O0)),
-            }
-        cases.append(row)
+    tasks = [(sc, estimator, noise_std, run_seeds, dur, ideal) for estimator, noise_std in plan]
+    cases = run_tasks(_case_row, tasks, workers=workers)
     return {"seeds": seeds, "quantum": sc.sensor.quantum, "duration": dur, "cases": cases}
+
+
+def _case_row(
+    sc: Scenario,
+    estimator: str | None,
+    noise_std: float,
+    run_seeds: list[int],
+    dur: float,
+    ideal: np.ndarray,
+) -> dict[str, Any]:
+    """One case of :func:`sensing_study`: its row of the table."""
+    v = _case(sc, estimator, noise_std)
+    real = realise_batch(
+        v.network, sc.n_periods(dur), run_seeds, sc.config.timing.t, sensor=v.sensor
+    )
+    res = simulate_batch(v.system(), ["dd-np", *STRATEGIES], real, duration=dur, keep_y=True)
+    E0, O0 = _indexes(res.y["dd-np"], ideal)
+    row: dict[str, Any] = {"sensing": estimator or "state", "noise_std": noise_std}
+    for name in STRATEGIES:
+        E, O = _indexes(res.y[name], ideal)
+        row[name] = {
+            "E": describe(E),
+            "O": describe(O),
+            "J1": describe(_relative(E, E0)),
+            "J2": describe(_relative(O, O0)),
+        }
+    return row
 
 
 def velocity_figure(sc: Scenario, path: Path, noise_std: float = NOISE_LEVELS[1]) -> Any:

@@ -30,6 +30,7 @@ from dualrate.network.model import NetworkModel
 from dualrate.network.realisation import Realisation
 from dualrate.plant import FloatArray
 from dualrate.sensing import Sensor, sensor_noise_batch
+from dualrate.simulate.batch.seeding import spawned_rngs
 
 BoolArray = npt.NDArray[np.bool_]
 
@@ -152,16 +153,15 @@ def realise_batch(
     R = len(seeds)
     tau = np.empty((R, n_periods))
     raw = {name: np.empty((R, n_periods), dtype=bool) for name in ("lr", "rl")}
-    for i, seed in enumerate(seeds):
-        # The children SeedSequence(seed).spawn(3) gives, built directly.
-        s_lr, s_rl, s_tau = (np.random.SeedSequence(int(seed), spawn_key=(j,)) for j in range(3))
-        for name, model, ss in (("lr", network.lr, s_lr), ("rl", network.rl, s_rl)):
-            rng = np.random.default_rng(ss)
+    # The children SeedSequence(seed).spawn(3) gives, for all seeds at once.
+    rngs = zip(*(spawned_rngs(seeds, j) for j in range(3)), strict=True)
+    for i, (r_lr, r_rl, r_tau) in enumerate(rngs):
+        for name, model, rng in (("lr", network.lr, r_lr), ("rl", network.rl, r_rl)):
             if isinstance(model, Bernoulli):
                 raw[name][i] = rng.random(n_periods) < model.p
             else:
                 raw[name][i] = model.sample(rng, n_periods)
-        tau[i] = network.delay.sample(np.random.default_rng(s_tau), n_periods)
+        tau[i] = network.delay.sample(r_tau, n_periods)
     lost = {}
     for name, model in (("lr", network.lr), ("rl", network.rl)):
         cap = model.max_consecutive if isinstance(model, Bernoulli) else None
