@@ -239,11 +239,14 @@ class BatchEngine:
         blocks = [slice(a, min(R, a + block)) for a in range(0, R, block)]
         bufs = {nb: _Buffers(LN, nb) for nb in {sl.stop - sl.start for sl in blocks}}
         ones = np.ones(LN)
+        # Nominal's samples repeated over a block's runs: a plain subtraction is several
+        # times faster than one that broadcasts a column.
+        y_nom_rows = np.empty((LN, max(sl.stop - sl.start for sl in blocks)))
         for k in range(self.n_periods):
             lo = k * LN
             width = min(LN, n_steps - lo)
             cols = slice(lo, lo + width)
-            y_nom = nominal.y[cols, None]
+            np.copyto(y_nom_rows[:width], nominal.y[cols, None])
             responses = []
             for lane in lanes:
                 lr, rl, nt = realisation.lr_lost[:, k], realisation.rl_lost[:, k], n_tau_all[:, k]
@@ -253,7 +256,9 @@ class BatchEngine:
                 for lane in lanes:
                     us[lane.name][:, cols] = u_bufs[lane.name][:width].T
             for sl in blocks:
-                b = bufs[sl.stop - sl.start]
+                nb = sl.stop - sl.start
+                b = bufs[nb]
+                y_nom = y_nom_rows[:width, :nb]
                 for lane, resp in zip(lanes, responses, strict=True):
                     # Samples are rows, runs are columns: the reductions run along rows.
                     Y = self._samples(resp, sl, b)[:width]
