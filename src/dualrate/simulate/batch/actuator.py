@@ -34,7 +34,8 @@ class BatchActuator:
 
     Every attribute of the scalar actuator is an array over runs, except the period index
     ``k``, which all runs share. The stored packet is ``(stored_k, stored_u)``; there is
-    always one, since the actuator starts at rest (:meth:`start_at_rest`).
+    always one, since the actuator starts at rest (:meth:`start_at_rest`). ``source`` is
+    changed in place (``np.copyto``, cheaper than a new array of small integers).
 
     Parameters
     ----------
@@ -98,7 +99,7 @@ class BatchActuator:
         elif cfg.fallback == "ramp":
             frac = np.maximum(0.0, 1.0 - (now - self.fallback_at) / cfg.ramp_time)
             self.value = np.where(mask, self.fallback_from * frac, self.value)
-        self.source = np.where(mask, FALLBACK, self.source)
+        np.copyto(self.source, FALLBACK, where=mask)
 
     def begin_period(self, k: int, now: float) -> None:
         """Mirrors :meth:`dualrate.nodes.Actuator.begin_period`."""
@@ -116,7 +117,7 @@ class BatchActuator:
         self.has_cur = valid.copy()
         act = pd_action(self.pd_K, self.pd_d, est, self.u_prev)  # PD.slot(0, ...)
         self.value = np.where(valid, act, self.value)
-        self.source = np.where(valid, PREDICTED, self.source)
+        np.copyto(self.source, PREDICTED, where=valid)
         self._fallback(~valid, now)
 
     def on_tick(self, j: int, now: float) -> None:
@@ -125,7 +126,7 @@ class BatchActuator:
         act = pd_action(self.pd_K, self.pd_d, self.u_cur, self.u_cur)  # PD.slot(j >= 1, ...)
         self.value = np.where(hc, act, self.value)
         src = np.where(self.arrived, ACTUAL, PREDICTED)
-        self.source = np.where(hc, src, self.source)
+        np.copyto(self.source, src, where=hc)
         if self.kind == "dd":
             self._fallback(~hc & (self.source != HELD), now)
         else:
@@ -157,7 +158,7 @@ class BatchActuator:
         slot = np.minimum(n // self.L, self.N - 1)  # Actuator._slot
         act = pd_action(self.pd_K, self.pd_d, u, np.where(slot == 0, self.u_prev, u))
         self.value = np.where(apply, act, self.value)
-        self.source = np.where(apply, ACTUAL, self.source)
+        np.copyto(self.source, ACTUAL, where=apply)
 
     def on_timeout(self, n: int, now: float) -> None:
         """Mirrors :meth:`dualrate.nodes.Actuator.on_timeout`, ``n`` basic periods after the
@@ -175,7 +176,7 @@ class BatchActuator:
         slot = min(n // self.L, self.N - 1)  # Actuator._slot
         act = pd_action(self.pd_K, self.pd_d, est, self.u_prev if slot == 0 else est)
         self.value = np.where(go, act, self.value)
-        self.source = np.where(go, PREDICTED, self.source)
+        np.copyto(self.source, PREDICTED, where=go)
         self._fallback(active & ~valid, now)
 
     def on_event(self, event: Event, j: int, n: int, now: float) -> None:
