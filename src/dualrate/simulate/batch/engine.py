@@ -158,12 +158,14 @@ class BatchEngine:
                 # From n_hi on the packet's input change acts through the state at n_hi:
                 # C Gam[l - n] = C A^(l - n_hi) Gam[n_hi - n] + C Gam[l - n_hi].
                 idx = np.maximum(n_hi - n_pkt, 0)
-                np.multiply(np.take(self.GamT, idx, axis=1), dP, out=XT[nx + nf : 2 * nx + nf])
+                np.multiply(
+                    np.take(self.GamT, idx, axis=1, mode="clip"), dP, out=XT[nx + nf : 2 * nx + nf]
+                )
                 XT[-1] = dP
                 BT = np.concatenate([BT, self._tail(n_hi)], axis=1)
         xT = self.Apow @ lane.xT + lane.gamT_fixed @ dW
         if window is not None:
-            xT += np.take(self.GamT, LN - np.minimum(n_pkt, LN), axis=1) * dP
+            xT += np.take(self.GamT, LN - np.minimum(n_pkt, LN), axis=1, mode="clip") * dP
         lane.xT = xT
         return PeriodResponse(XT, BT, window)
 
@@ -180,8 +182,9 @@ class BatchEngine:
         Y = np.matmul(resp.BT, XT, out=out)
         if resp.window is not None:
             n_lo, n_hi, rows, dP = resp.window
-            # Y[n_lo:n_hi] += TabT[n_lo:n_hi, rows] * dP, the gather by take, in place
-            g = np.take(self.TabT[n_lo:n_hi], rows[sl], axis=1, out=gather[: n_hi - n_lo])
+            # Y[n_lo:n_hi] += TabT[n_lo:n_hi, rows] * dP, the gather by take, in place (the
+            # indices are in range: mode "clip" skips the check and the buffering of out)
+            g = np.take(self.TabT[n_lo:n_hi], rows[sl], 1, gather[: n_hi - n_lo], mode="clip")
             np.multiply(g, dP[sl], out=g)
             np.add(Y[n_lo:n_hi], g, out=Y[n_lo:n_hi])
         return Y
