@@ -10,7 +10,10 @@ Measured in the same run:
    peak resident memory, and its basic steps per second, counted two ways: every
    simulated basic period (DI-P plus the nominal and DD-NP runs each run needs for J1
    and J2) and DI-P's periods alone.
-3. The engine in this process, without start-up costs, for the same runs.
+3. The engine in this process on one core, without start-up costs: ``simulate_runs`` over
+   the same runs (realisations included), best of a few, beside this machine's streaming
+   limit: the float64 samples per second one core reads from memory (a max over an array
+   far larger than the caches), the most any engine that reads each output once could do.
 
 Run ``python benchmarks/batch_engine.py [--runs 10000] [--scenario paper]``; a scenario file
 with ``[sensor] measures = "output"`` measures the engine with its state estimator (the
@@ -54,6 +57,39 @@ def forced_response_rate(n_steps: int = 40_000, repeat: int = 5) -> tuple[float,
     return n_steps / best, n_steps / best_cpu
 
 
+def streaming_limit(n: int = 1 << 24, repeat: int = 5) -> float:
+    """Float64 samples per second one core reads: ``max`` over ``n`` samples (128 MB)."""
+    a = np.random.default_rng(0).random(n)
+    best = np.inf
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        np.maximum.reduce(a)
+        best = min(best, time.perf_counter() - t0)
+    return n / best
+
+
+def engine_rate(runs: int, duration: float, scenario: str, repeat: int = 3) -> tuple[float, int]:
+    """Basic steps per CPU second of ``simulate_runs`` in this process (one core), best of
+    ``repeat`` after a warm-up; and the steps of one call."""
+    from threadpoolctl import threadpool_limits
+
+    from dualrate.scenarios import load_scenario
+    from dualrate.simulate.montecarlo import simulate_runs
+
+    sc = load_scenario(scenario)
+    system = sc.system()
+    best = np.inf
+    steps = 0
+    with threadpool_limits(limits=1):
+        simulate_runs(system, sc.network, ["di-p"], runs=min(runs, 1000), duration=duration, seed=1)
+        for _ in range(repeat):
+            c0 = time.process_time()
+            res = simulate_runs(system, sc.network, ["di-p"], runs=runs, duration=duration, seed=1)
+            best = min(best, time.process_time() - c0)
+            steps = res.steps
+    return steps / best, steps
+
+
 def cli_run(runs: int, duration: float, scenario: str = "paper") -> dict[str, float]:
     """``dualrate montecarlo`` as a subprocess: wall time, peak RSS and its own figures."""
     with tempfile.TemporaryDirectory() as out:
@@ -70,6 +106,8 @@ def cli_run(runs: int, duration: float, scenario: str = "paper") -> dict[str, fl
             str(runs),
             "--duration",
             str(duration),
+            "--workers",
+            "1",
             "--out",
             out,
         ]
@@ -124,6 +162,13 @@ def main() -> int:
     print(
         "all steps = every simulated basic period (DI-P + the nominal and DD-NP runs "
         "that J1 and J2 need); ratio = against forced_response in the same run"
+    )
+    rate, steps = engine_rate(args.runs, args.duration, args.scenario)
+    limit = streaming_limit()
+    print(
+        f"engine in this process, one core: {rate:.3g} basic steps per CPU second "
+        f"({rate * dip_steps / steps:.3g} DI-P), bar 2.5e8; streaming limit "
+        f"{limit:.3g} samples/s, the engine at {rate / limit:.2f} of it"
     )
     return 0
 

@@ -74,9 +74,7 @@ def main() -> int:
     ratio = statistics.median(walls[1]) / statistics.median(walls[2])
     same = all(d == docs[0] for d in docs)
     print(f"two workers / one worker: {ratio:.2f}x (bar {WORKERS_BAR}), same JSON: {same}")
-    print(
-        f"1-min load average: {min(loads):.2f} to {max(loads):.2f} on {os.cpu_count()} cores"
-    )
+    print(f"1-min load average: {min(loads):.2f} to {max(loads):.2f} on {os.cpu_count()} cores")
     ok = same and steps / warm >= STEPS_BAR and steps / warm / fr >= RATIO_BAR
     return 0 if ok and ratio >= WORKERS_BAR else 1
 

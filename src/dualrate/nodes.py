@@ -102,6 +102,7 @@ class RemoteController:
         self.config = config
         self.kind = kind
         self.reference = reference
+        self._references: tuple[Callable[[float], float], dict[int, float]] = (reference, {})
         self.prediction = prediction and config.horizon > 0
         self.plant_id = plant_id
         self._order = model.order
@@ -190,16 +191,27 @@ class RemoteController:
             return None
         return self._step(k, self._last_y, (), 0.0, measured=False)
 
+    def _reference(self, k: int) -> float:
+        """``r(k NT)``, remembered for the next periods (each asks for ``r_k .. r_{k+H}``)."""
+        of, refs = self._references
+        if of is not self.reference:  # a new reference: forget the old one's values
+            self._references = of, refs = self.reference, {}
+        r = refs.get(k)
+        if r is None:
+            if len(refs) > 4 * (self.config.horizon + 1):
+                refs.clear()
+            r = refs[k] = self.reference(k * self.config.timing.NT)
+        return r
+
     def _step(
         self, k: int, y: float, x: tuple[float, ...], u_held: float, measured: bool
     ) -> ControlPacket:
-        NT = self.config.timing.NT
-        r = self.reference(k * NT)
+        r = self._reference(k)
         u = self._pi.update(self._u_prev, self._e_prev, r, y)
         e = r - y
         u_pi: tuple[float, ...] = (u,)
         if self._predictor is not None:
-            refs = [self.reference((k + i) * NT) for i in range(self.config.horizon + 1)]
+            refs = [self._reference(k + i) for i in range(self.config.horizon + 1)]
             self._last = self._predictor.predict(
                 k=k, x=x, y=y, u_pi=u, u_pi_prev=self._u_prev, e=e, references=refs, u_held=u_held
             )
