@@ -9,6 +9,8 @@ array of shape ``(R,)``; each vectorised class or function names the scalar one 
   delays and sensor draws of ``R`` runs, and :func:`realise_batch`, which draws them as
   :meth:`~dualrate.network.model.NetworkModel.realise` and
   :func:`~dualrate.sensing.sensor_noise` do, one seed per run.
+- :mod:`~dualrate.simulate.batch.seeding`: the runs' seed sequences for all seeds at once
+  (``SeedSequence(seed, spawn_key=(j,))``).
 - :mod:`~dualrate.simulate.batch.predictor`: the prediction stage (``Predictor``).
 - :mod:`~dualrate.simulate.batch.estimator`: the remote's state estimators for output
   sensing (``KalmanEstimator``, ``DifferenceEstimator``).
