@@ -57,6 +57,10 @@ def forced_response_rate(n_steps: int = 40_000, repeat: int = 5) -> tuple[float,
     return n_steps / best, n_steps / best_cpu
 
 
+CHUNK = 2500
+"""Runs per engine call, as ``dualrate montecarlo --chunk`` has by default."""
+
+
 def streaming_limit(n: int = 1 << 24, repeat: int = 5) -> float:
     """Float64 samples per second one core reads: ``max`` over ``n`` samples (128 MB)."""
     a = np.random.default_rng(0).random(n)
@@ -81,10 +85,11 @@ def engine_rate(runs: int, duration: float, scenario: str, repeat: int = 3) -> t
     best = np.inf
     steps = 0
     with threadpool_limits(limits=1):
-        simulate_runs(system, sc.network, ["di-p"], runs=min(runs, 1000), duration=duration, seed=1)
+        kw = {"duration": duration, "seed": 1, "chunk": CHUNK}
+        simulate_runs(system, sc.network, ["di-p"], runs=min(runs, CHUNK), **kw)
         for _ in range(repeat):
             c0 = time.process_time()
-            res = simulate_runs(system, sc.network, ["di-p"], runs=runs, duration=duration, seed=1)
+            res = simulate_runs(system, sc.network, ["di-p"], runs=runs, **kw)
             best = min(best, time.process_time() - c0)
             steps = res.steps
     return steps / best, steps
