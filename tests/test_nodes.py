@@ -8,7 +8,7 @@ import pytest
 
 from dualrate.config import ControllerConfig
 from dualrate.messages import ControlPacket, Measurement
-from dualrate.nodes import Actuator, RemoteController
+from dualrate.nodes import Action, Actuator, RemoteController
 from dualrate.plant import Plant
 
 KP, D = 12.0, 0.1  # Kp and Td/T of the paper
@@ -99,7 +99,7 @@ def test_fallback_after_horizon(cfg: ControllerConfig) -> None:
 @pytest.mark.parametrize(("mode", "expected"), [("zero", 0.0), ("ramp", None)])
 def test_other_fallbacks(cfg: ControllerConfig, mode: str, expected: float | None) -> None:
     c = dataclasses.replace(cfg, fallback=mode, ramp_time=0.4)  # type: ignore[arg-type]
-    act = started(c, "di", ControlPacket(k=0, u_pi=(0.1,)))
+    act = started(c, "di", ControlPacket(k=-1, u_pi=(0.1,)))  # period 0's packet never came
     act.value = 1.0
     a = act.begin_period(1, 0.2)
     b = act.on_tick(1, 0.4)
@@ -110,10 +110,26 @@ def test_other_fallbacks(cfg: ControllerConfig, mode: str, expected: float | Non
 
 
 def test_actuator_leaves_fallback_on_next_packet(cfg: ControllerConfig) -> None:
-    act = started(cfg, "di", ControlPacket(k=0, u_pi=(0.1,)))
+    act = started(cfg, "di", ControlPacket(k=-1, u_pi=(0.1,)))  # period 0's packet never came
     assert act.begin_period(1, 0.2).source == "fallback"
     a = act.on_packet(ControlPacket(k=1, u_pi=(0.3,)), now=0.25)
     assert a is not None and a.source == "actual"
+
+
+def test_di_without_estimates_holds_until_the_packet_then_falls_back_at_the_tick(
+    cfg: ControllerConfig,
+) -> None:
+    """Packets without estimates (nominal): the previous period's packet came, so the
+    period starts ``held`` (nothing is missing yet); no packet by the first tick is the
+    fallback, and the next period starts there too."""
+    act = started(cfg, "di", ControlPacket(k=0, u_pi=(0.1,)))
+    act.value = 0.7
+    assert act.begin_period(1, 0.2) == Action(0.7, "held")
+    a = act.on_packet(ControlPacket(k=1, u_pi=(0.3,)), now=0.201)
+    assert a is not None and a.source == "actual"
+    assert act.begin_period(2, 0.4).source == "held"
+    assert act.on_tick(1, 0.5).source == "fallback"
+    assert act.begin_period(3, 0.6).source == "fallback"
 
 
 def test_remote_uses_estimates_on_lost_measurement(

@@ -128,3 +128,37 @@ def test_a_late_measurement_gets_the_estimated_packet_and_is_refused_late() -> N
     assert rs["rejected"] == {"late": 1} and rs["packets"]["stale_lr"] == 1
     assert rs["applied"] == {"actual": 9, "predicted": 1, "fallback": 0}
     assert report.stats["sources"] == {"actual": 10}
+
+
+def test_a_clean_nominal_run_logs_no_fallback_and_counts_none() -> None:
+    """Nominal's packets carry no estimates: over a network, ``[0, tau)`` of every period
+    holds the previous action (``held``) until the period's packet comes. Nothing is
+    missing, so nothing enters the fallback (the relay's ``--no-impairment`` run)."""
+    sc = load_scenario("experiment")
+    lines: list[str] = []
+    local, plant = local_session(sc, "nominal", duration=4.0, log=lines.append)
+    remote = remote_session(sc, "nominal")
+    st = Link(local, remote, plant, lr=delayed(0.001), rl=delayed(0.001)).run().stats
+    assert lines == [] and st["fallback_changes"] == []
+    # per period: held at the start, then the packet and N - 1 = 1 tick, both actual
+    assert st["applied"] == {"actual": 40, "predicted": 0, "fallback": 0, "held": 20}
+    assert st["sources"] == {"actual": 20}
+
+
+def test_a_nominal_run_whose_packet_is_missing_falls_back_at_the_first_tick() -> None:
+    """The held start lasts until the first fast tick; a packet missing by then is a fallback,
+    logged as such (nominal carries no estimates to ride on)."""
+    sc = load_scenario("experiment")
+    lines: list[str] = []
+    local, plant = local_session(sc, "nominal", duration=2.0, log=lines.append)
+    link = Link(local, remote_session(sc, "nominal"), plant)
+    link.run(until=1.0 - 0.01)  # periods 0..4 answered
+    link.remote = None
+    report = link.run()
+    src = [r.source for r in report.records]
+    assert src == ["actual"] * 5 + ["fallback"] * 5
+    assert report.stats["fallback_changes"] == [{"k": 5, "change": "enter"}]
+    assert lines == [
+        "dualrate local: k=5 t=1.100: fallback 'hold' (no control packet or estimate: "
+        "strategy nominal carries no estimates)"
+    ]

@@ -305,9 +305,19 @@ class Actuator:
             return self._set(self.value, "held")
         est = self._estimate(k)
         if est is None:
+            if self._waits_for_packet(k):
+                return self._set(self.value, "held")
             return self._fallback(now)
         self._u_cur = est
         return self._set(self._pd.slot(0, est, self._u_prev), "predicted")
+
+    def _waits_for_packet(self, k: int) -> bool:
+        """DI with packets that carry no estimates (a strategy without prediction: nominal):
+        the previous period's packet arrived, so ``[0, tau)`` holds its last action until
+        this period's packet comes; nothing is missing yet. Without a packet by the first
+        fast tick the actuator goes to its fallback (the DD rule, with ``T`` for ``dd_wait``)."""
+        s = self.stored
+        return s is not None and s.horizon == 0 and s.k == k - 1
 
     def on_packet(self, pkt: ControlPacket, now: float) -> Action | Refused | None:
         """A control packet arrives at ``now``.

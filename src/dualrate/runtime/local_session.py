@@ -304,10 +304,14 @@ class LocalSession:
             self.fallbacks.append((k, "enter" if fb else "leave"))
             if self._log is not None:
                 if fb:
+                    why = (
+                        f"more than H={self.config.horizon} control packets missing"
+                        if self.strategy.prediction
+                        else f"strategy {self.strategy.name} carries no estimates"
+                    )
                     self._log(
                         f"dualrate local: k={k} t={now:.3f}: fallback '{mode}' "
-                        f"(no control packet or estimate: more than H={self.config.horizon} "
-                        "control packets missing)"
+                        f"(no control packet or estimate: {why})"
                     )
                 else:
                     self._log(

@@ -148,7 +148,7 @@ def local_stats(session: LocalSession, loop: LoopFigures) -> dict[str, Any]:
     taus = [r.tau for r in recs if not r.rl_lost]
     cs = session.channel.stats
     applied = {s: session.applied[s] for s in ("actual", "predicted", "fallback")}
-    if session.actuator.kind == "dd":
+    if session.actuator.kind == "dd" or not session.strategy.prediction:
         applied["held"] = session.applied["held"]
     return {
         "received": cs.received,

@@ -116,8 +116,10 @@ class BatchActuator:
         self.has_cur = valid.copy()
         act = pd_action(self.pd_K, self.pd_d, est, self.u_prev)  # PD.slot(0, ...)
         self.value = np.where(valid, act, self.value)
-        self.source = np.where(valid, PREDICTED, self.source)
-        self._fallback(~valid, now)
+        # Actuator._waits_for_packet: packets without estimates, the previous one arrived
+        waits = ~valid & (self.stored_u.shape[1] == 1) & (self.stored_k == k - 1)
+        self.source = np.where(valid, PREDICTED, np.where(waits, HELD, self.source))
+        self._fallback(~valid & ~waits, now)
 
     def on_tick(self, j: int, now: float) -> None:
         """Mirrors :meth:`dualrate.nodes.Actuator.on_tick` (``j >= 1``)."""
