@@ -34,9 +34,12 @@ from importlib import resources
 from pathlib import Path
 
 from dualrate.runtime.blackchannel import BlackChannel, Rejected
+from dualrate.runtime.fingerprint import Fingerprint
 from dualrate.runtime.keys import load_key, write_key
 from dualrate.runtime.protocol import CONTROL, MAX_SIZE, Datagram, encode
 from dualrate.runtime.realtime import enter_realtime
+from dualrate.scenarios import load_scenario
+from dualrate.strategies import get
 
 
 def sender(
@@ -50,6 +53,7 @@ def sender(
     out: mp.Queue,
     rt_priority: int,
     sensing: str,
+    fingerprint: bytes,
 ) -> None:
     enter_realtime(max(0, rt_priority - 5))  # below the remote: it must not wait for us
     key = load_key(key_file)
@@ -106,6 +110,7 @@ def sender(
                 x=(0.01, 0.0) if sensing == "state" else (),
                 u_last=0.0,
                 applied=() if sensing == "state" else ((0, 0.1), (40, 0.2), (100, 0.3)),
+                fingerprint=fingerprint,
             )
             seq += 1
             try:
@@ -152,6 +157,7 @@ def main() -> int:
         scenario = str(tmp / "output.toml")
         Path(scenario).write_text(output_scenario())
     stats = tmp / "remote.json"
+    fingerprint = Fingerprint.of(load_scenario(scenario).system(), get("di-p")).digest
     remote = subprocess.Popen(
         [
             sys.executable,
@@ -189,7 +195,7 @@ def main() -> int:
             mp.Process(
                 target=sender,
                 args=(i, g, addr, str(key_file), args.NT, args.seconds, start, q, args.rt_priority)
-                + (args.sensing,),
+                + (args.sensing, fingerprint),
             )
             for i, g in enumerate(groups)
         ]

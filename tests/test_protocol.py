@@ -34,6 +34,7 @@ measurements = st.builds(
     x=st.lists(finite, max_size=P.MAX_STATES).map(tuple),
     u_last=finite,
     applied=st.one_of(st.just(()), pieces),
+    fingerprint=st.binary(min_size=P.FINGERPRINT_SIZE, max_size=P.FINGERPRINT_SIZE),
 )
 controls = st.builds(
     P.Datagram.control,
@@ -45,7 +46,22 @@ controls = st.builds(
     u_pi=st.lists(finite, min_size=1, max_size=P.MAX_ACTIONS).map(tuple),
     measured=st.booleans(),
 )
-packets = st.one_of(measurements, controls)
+refusals = st.builds(
+    P.Datagram.refused,
+    plant_id=u32,
+    session=st.integers(0, 2**64 - 1),
+    seq=u32,
+    k=st.integers(-(2**31), 2**31 - 1),
+    sent_at=finite,
+    refusal=st.builds(
+        P.Refusal,
+        reason=st.integers(0, 255),
+        session=st.integers(0, 2**64 - 1),
+        count=u32,
+        fields=st.binary(max_size=P.MAX_FIELDS),
+    ),
+)
+packets = st.one_of(measurements, controls, refusals)
 
 
 @given(packets, st.sampled_from([KEY, None]))
@@ -61,6 +77,7 @@ def test_round_trip(d: P.Datagram, key: bytes | None) -> None:
     )
     assert back.x == d.x and back.u_pi == d.u_pi and back.measured == d.measured
     assert back.applied == d.applied
+    assert back.fingerprint == d.fingerprint and back.refusal == d.refusal
 
 
 @settings(max_examples=500)
@@ -102,26 +119,33 @@ def test_every_bit_flip_is_refused(d: P.Datagram, data: st.DataObject) -> None:
         P.decode(bytes(raw), KEY)
 
 
-# The bytes of protocol version 2 (a measurement of each sensing with a key, a control packet
-# without): a change of the encoder that changes them changes the wire format.
+# The bytes of protocol version 3 (a measurement of each sensing with a key, a control packet
+# without, a refusal with a key): a change of the encoder that changes them changes the wire
+# format. Version 3 put the fingerprint (here 0011..77) before y, and added the refusal.
+FP = bytes.fromhex("0011223344556677")
 WIRE_MEASUREMENT = (
-    "445202010000000000070123456789abcdef0000002afffffffd3ff80000000000003f847ae147ae147b"
-    "3fc000000000000002003f847ae147ae147bbfd0000000000000f6a98dd65c194e7246e335513e56c2c7"
+    "445203010000000000070123456789abcdef0000002afffffffd3ff8000000000000001122334455667"
+    "73f847ae147ae147b3fc000000000000002003f847ae147ae147bbfd00000000000003679f4676e1c7d9"
+    "715a1a69eb95909b1"
 )
 WIRE_OUTPUT_MEASUREMENT = (
-    "445202010000000000070123456789abcdef0000002bfffffffe3ffb3333333333333f847ae147ae147b"
-    "3fc0000000000000000200003fe000000000000000283fc00000000000001b4a3acdb6c1e623c0fcdf0c"
-    "4070f374"
+    "445203010000000000070123456789abcdef0000002bfffffffe3ffb333333333333001122334455667"
+    "73f847ae147ae147b3fc0000000000000000200003fe000000000000000283fc0000000000000e234ffe"
+    "ae31ef08304a0b9d1c2d550b6"
 )
 WIRE_CONTROL = (
-    "44520202000300000007000000000000006300000001000000033fe8000000000000023fe00000000000"
+    "44520302000300000007000000000000006300000001000000033fe8000000000000023fe00000000000"
     "00bfd000000000000000000000000000000000000000000000"
+)
+WIRE_REFUSAL = (
+    "44520303000000000007000000000000006300000002000000033fe8000000000000010123456789abcd"
+    "ef0000000003036162d2116cf32e544e58e55ba1c84891dd06"
 )
 
 
-def test_the_wire_format_is_version_2_byte_for_byte() -> None:
-    """84 bytes for a state measurement (2 states), 88 for an output measurement with two
-    pieces, 67 for a control packet with H = 1."""
+def test_the_wire_format_is_version_3_byte_for_byte() -> None:
+    """92 bytes for a state measurement (2 states), 96 for an output measurement with two
+    pieces, 67 for a control packet with H = 1, 67 for a refusal with 3 bytes of fields."""
     m = P.Datagram.measurement(
         plant_id=7,
         session=0x0123456789ABCDEF,
@@ -131,6 +155,7 @@ def test_the_wire_format_is_version_2_byte_for_byte() -> None:
         y=0.01,
         x=(0.01, -0.25),
         u_last=0.125,
+        fingerprint=FP,
     )
     o = P.Datagram.measurement(
         plant_id=7,
@@ -142,22 +167,39 @@ def test_the_wire_format_is_version_2_byte_for_byte() -> None:
         x=(),
         u_last=0.125,
         applied=((0, 0.5), (40, 0.125)),
+        fingerprint=FP,
     )
     c = P.Datagram.control(
         plant_id=7, session=99, seq=1, k=3, sent_at=0.75, u_pi=(0.5, -0.25), measured=True
     )
+    refusal = P.Refusal(P.REFUSE_MISMATCH, 0x0123456789ABCDEF, 0, b"\x03ab")
+    r = P.Datagram.refused(plant_id=7, session=99, seq=2, k=3, sent_at=0.75, refusal=refusal)
     assert P.encode(m, KEY).hex() == WIRE_MEASUREMENT
     assert P.encode(o, KEY).hex() == WIRE_OUTPUT_MEASUREMENT
     assert P.encode(c, None).hex() == WIRE_CONTROL
+    assert P.encode(r, KEY).hex() == WIRE_REFUSAL
+    assert [len(w) // 2 for w in (WIRE_MEASUREMENT, WIRE_OUTPUT_MEASUREMENT)] == [92, 96]
     assert P.decode(bytes.fromhex(WIRE_MEASUREMENT), KEY) == P.Datagram(
-        P.MEASUREMENT, 7, 0x0123456789ABCDEF, 42, -3, 1.5, 0, 0.01, 0.125, (0.01, -0.25)
+        P.MEASUREMENT,
+        7,
+        0x0123456789ABCDEF,
+        42,
+        -3,
+        1.5,
+        0,
+        0.01,
+        0.125,
+        (0.01, -0.25),
+        fingerprint=FP,
     )
     assert P.decode(bytes.fromhex(WIRE_OUTPUT_MEASUREMENT), KEY).applied == o.applied
+    assert P.decode(bytes.fromhex(WIRE_REFUSAL), KEY).refusal == refusal
 
 
-def test_a_version_1_datagram_is_refused_as_version() -> None:
+@pytest.mark.parametrize("version", [1, 2])
+def test_an_older_version_is_refused_as_version(version: int) -> None:
     raw = bytearray.fromhex(WIRE_MEASUREMENT)
-    raw[2] = 1
+    raw[2] = version
     with pytest.raises(P.ProtocolError, match="version"):
         P.decode(bytes(raw), KEY)
 
@@ -173,7 +215,7 @@ def test_the_direction_byte_is_checked_after_the_tag() -> None:
             KEY,
         )
     )
-    raw[3] = 3  # the direction byte
+    raw[3] = 4  # the direction byte
     with pytest.raises(P.ProtocolError, match="tag"):
         P.decode(bytes(raw), KEY)
     msg = bytes(raw[: -P.TAG_SIZE])
@@ -209,7 +251,7 @@ def output_meas(applied: tuple[tuple[int, float], ...] = ((0, 0.5), (40, 0.125))
     return bytearray(P.encode(d, None))
 
 
-COUNT = P.HEADER_SIZE + 17  # the byte np of the measurement payload
+COUNT = P.HEADER_SIZE + P.FINGERPRINT_SIZE + 17  # the byte np of the measurement payload
 PIECE = COUNT + 1  # the first piece: n (uint16) then u (float64)
 
 

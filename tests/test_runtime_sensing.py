@@ -29,6 +29,7 @@ from dualrate.network.realisation import Realisation
 from dualrate.nodes import RemoteController
 from dualrate.runtime import protocol as P
 from dualrate.runtime.experiment import relay_lr_lost
+from dualrate.runtime.fingerprint import Fingerprint
 from dualrate.runtime.impairment import Impairer, link_impairments
 from dualrate.runtime.plant_io import trajectory
 from dualrate.runtime.remote_session import RemoteSession, default_wait_lr
@@ -138,6 +139,7 @@ def test_the_remote_runs_one_estimator_per_plant() -> None:
             y = round(0.001 * k * pid / QUANTUM) * QUANTUM
             applied = ((0, 0.01 * pid * k), (40 + pid, 0.02 * k))
             m = P.Datagram.measurement(
+                fingerprint=Fingerprint.of(system, strat).digest,
                 plant_id=pid,
                 session=50 + pid,
                 seq=k,
@@ -163,10 +165,20 @@ def test_a_measurement_without_what_the_remote_needs_is_refused_as_sensing() -> 
     state = RemoteSession(
         load_scenario("paper").system(), get("di-p"), KEY, wait_lr=0.08, session_id=2
     )
+    # the fingerprints agree (a sensor that reads both, say): only the payload lacks
     with_x = P.Datagram.measurement(
-        plant_id=1, session=5, seq=0, k=0, sent_at=0.0, y=0.0, x=(0.0, 0.0), u_last=0.0
+        plant_id=1,
+        session=5,
+        seq=0,
+        k=0,
+        sent_at=0.0,
+        y=0.0,
+        x=(0.0, 0.0),
+        u_last=0.0,
+        fingerprint=out.refusals.digest,
     )
     with_pieces = P.Datagram.measurement(
+        fingerprint=state.refusals.digest,
         plant_id=1,
         session=5,
         seq=1,
@@ -186,6 +198,7 @@ def test_a_measurement_without_what_the_remote_needs_is_refused_as_sensing() -> 
 
 GENUINE = P.encode(
     P.Datagram.measurement(
+        fingerprint=Fingerprint.of(output_scenario().system(), get("di-p")).digest,
         plant_id=1,
         session=5,
         seq=0,
@@ -206,7 +219,8 @@ def test_rewritten_output_measurements_never_crash_the_remote(
     edits: list[tuple[int, int]],
 ) -> None:
     """Insecure (no tag protects the bytes): any rewrite of the count, the pieces or the rest
-    is either a measurement the estimator takes, or refused with a reason and counted."""
+    is either a measurement the estimator takes, or refused with a reason and counted (a
+    rewritten fingerprint or tag is answered with a refusal)."""
     remote = RemoteSession(
         output_scenario().system(), get("di-p"), None, wait_lr=0.08, session_id=1
     )
@@ -216,7 +230,9 @@ def test_rewritten_output_measurements_never_crash_the_remote(
     remote.receive_datagram(bytes(raw), ("local", 1), now=0.0)
     s = remote.stats()
     assert s["received"] == 1 == s["accepted"] + sum(s["rejected"].values())
-    assert len(remote.datagrams_to_send(0.0)) == s["accepted"]
+    sent = [P.decode(d, None) for d, _ in remote.datagrams_to_send(0.0)]
+    assert sum(d.direction == P.CONTROL for d in sent) == s["accepted"]
+    assert len(sent) == s["accepted"] + sum(d.direction == P.REFUSAL for d in sent) <= 1
 
 
 def test_a_noisy_sensor_needs_a_seed() -> None:

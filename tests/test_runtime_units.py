@@ -9,10 +9,19 @@ from numpy.testing import assert_allclose
 from dualrate.errors import InputError
 from dualrate.runtime.blackchannel import BlackChannel, Rejected
 from dualrate.runtime.clock import ScaledClock
+from dualrate.runtime.fingerprint import Fingerprint
 from dualrate.runtime.keys import load_key, write_key
 from dualrate.runtime.netaddr import parse_addr
 from dualrate.runtime.plant_io import SimulatedPlant, trajectory
-from dualrate.runtime.protocol import CONTROL, MEASUREMENT, Datagram, decode, encode
+from dualrate.runtime.protocol import (
+    CONTROL,
+    MEASUREMENT,
+    REFUSAL,
+    REFUSE_OWNED,
+    Datagram,
+    decode,
+    encode,
+)
 from dualrate.runtime.remote_session import RemoteSession
 from dualrate.scenarios import load_scenario
 from dualrate.strategies import get
@@ -136,8 +145,10 @@ def _remote(strategy: str = "di-p") -> RemoteSession:
     return RemoteSession(sc.system(), get(strategy), KEY, wait_lr=0.08, session_id=500)
 
 
-def _meas(k: int, plant_id: int = 5, session: int = 77) -> bytes:
+def _meas(k: int, plant_id: int = 5, session: int = 77, strategy: str = "di-p") -> bytes:
+    sc = load_scenario("paper")
     d = Datagram.measurement(
+        fingerprint=Fingerprint.of(sc.system(), get(strategy)).digest,
         plant_id=plant_id,
         session=session,
         seq=k,
@@ -181,17 +192,39 @@ def test_remote_sends_the_estimated_packet_when_the_wait_expires() -> None:
     assert srv.plants[(5, 77)].stale == 1 and srv.channel.stats.rejected == {"late": 1}
 
 
-def test_remote_keeps_plants_apart_and_follows_a_new_session() -> None:
+def test_remote_keeps_plants_apart_and_follows_a_restart() -> None:
+    """Plant 1's local restarts (a newer session) after 10 NT of silence: it is not live any
+    more, so the new session takes the plant over; the old one is then refused and told."""
     srv = _remote()
     srv.receive_datagram(_meas(0, plant_id=1), ("127.0.0.1", 4001), now=0.0)
     srv.receive_datagram(_meas(0, plant_id=2), ("127.0.0.1", 4002), now=0.0)
-    srv.receive_datagram(_meas(0, plant_id=1, session=78), ("127.0.0.1", 4003), now=0.0)
+    srv.receive_datagram(_meas(0, plant_id=1, session=78), ("127.0.0.1", 4003), now=2.0)
     assert sorted(srv.plants) == [(1, 78), (2, 77)]  # plant 1 restarted: session 77 dropped
-    sent = srv.datagrams_to_send(0.0)
+    sent = srv.datagrams_to_send(2.0)
     assert [a for _, a in sent] == [("127.0.0.1", p) for p in (4001, 4002, 4003)]
+    srv.receive_datagram(_meas(1, plant_id=1), ("127.0.0.1", 4001), now=2.2)
+    ((data, addr),) = srv.datagrams_to_send(2.2)
+    d = decode(data, KEY)
+    assert d.refusal is not None and addr == ("127.0.0.1", 4001)
+    assert (d.direction, d.refusal.reason, d.refusal.session) == (REFUSAL, REFUSE_OWNED, 77)
+    assert srv.channel.stats.rejected == {"old-session": 1} and srv.counts["replaced"] == 1
+
+
+def test_a_second_session_on_a_live_plant_id_is_refused_not_obeyed() -> None:
+    """Session 78 arrives while session 77's last measurement is 1 NT old: 78 gets a refusal
+    (``owned``), 77 keeps its controller and its answers."""
+    srv = _remote()
+    srv.receive_datagram(_meas(0, plant_id=1), ("127.0.0.1", 4001), now=0.0)
+    srv.receive_datagram(_meas(0, plant_id=1, session=78), ("127.0.0.1", 4003), now=0.2)
+    ctrl, refusal = srv.datagrams_to_send(0.2)
+    assert [ctrl[1], refusal[1]] == [("127.0.0.1", 4001), ("127.0.0.1", 4003)]
+    r = decode(refusal[0], KEY).refusal
+    assert r is not None and (r.reason, r.session) == (REFUSE_OWNED, 78)
     srv.receive_datagram(_meas(1, plant_id=1), ("127.0.0.1", 4001), now=0.2)
-    assert srv.datagrams_to_send(0.2) == [] and srv.channel.stats.rejected == {"old-session": 1}
-    assert srv.counts["replaced"] == 1
+    ((data, addr),) = srv.datagrams_to_send(0.2)
+    assert decode(data, KEY).direction == CONTROL and addr == ("127.0.0.1", 4001)
+    assert list(srv.plants) == [(1, 77)] and srv.channel.stats.rejected == {"owned": 1}
+    assert srv.stats()["refused"] == {"mismatch": 0, "owned": 1}
 
 
 def test_remote_forgets_a_plant_silent_for_30_s() -> None:
@@ -214,7 +247,7 @@ def test_remote_packets_equal_the_sans_io_controller() -> None:
     ref = RemoteController(sc.config, sc.model, "dd", sc.reference, prediction=True)
     ref.on_measurement(Measurement(k=-1, y=0.0, x=(0.0, 0.0)))
     for k in range(5):
-        srv.receive_datagram(_meas(k), ("127.0.0.1", 4000), now=0.2 * k)
+        srv.receive_datagram(_meas(k, strategy="dd-p"), ("127.0.0.1", 4000), now=0.2 * k)
         want = ref.on_measurement(Measurement(k=k, y=0.001 * k, x=(0.001 * k, 0.0)))
         ((data, _),) = srv.datagrams_to_send(0.2 * k)
         assert decode(data, KEY).u_pi == want.u_pi

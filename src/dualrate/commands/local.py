@@ -154,6 +154,10 @@ def run(args: argparse.Namespace) -> int:
     report.realisation().write_csv(args.trace or trace_path(args.log), unknown_lr=unknown)
     if args.fine_log:
         write_fine_log(args.fine_log, sc, report, args.duration)
+    refusal = report.stats["refusal"]
+    if refusal is not None:
+        print(f"dualrate local: {refusal['reason']}", file=sys.stderr)
+        return 2
     if not report.stats["remote_answered"] and report.records:
         refused = report.stats["rejected"]
         why = (
@@ -165,6 +169,7 @@ def run(args: argparse.Namespace) -> int:
             "--remote",
             "address",
             f"{addr[0]}:{addr[1]}: no control packet arrived in {len(report.records)} periods"
-            f"{why}; the actuator ran on its fallback all along",
+            f"{why}; the actuator ran on its fallback all along (is a remote there? it may "
+            "hold another key)",
         )
     return 0

@@ -51,6 +51,7 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dualrate.runtime.blackchannel import new_session
+    from dualrate.runtime.local import stderr_line
     from dualrate.runtime.netaddr import bind_udp, parse_addr
     from dualrate.runtime.realtime import enter_realtime
     from dualrate.runtime.remote import RemoteServer
@@ -80,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
         wait_lr=wait,
         session_id=new_session(),
         time_scale=args.time_scale,
+        log=stderr_line,
     )
     server = RemoteServer(session, sock)
     host, port = sock.getsockname()
@@ -93,9 +95,16 @@ def run(args: argparse.Namespace) -> int:
         if args.stats:
             stats = dict(server.stats(), scheduler=sched)
             Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n")
-    st = server.stats()["packets"]
+    stats = server.stats()
+    st = stats["packets"]
     print(
         f"dualrate remote: {st['recv_lr']} measurements in, {st['sent_rl']} control packets out",
         file=sys.stderr,
     )
+    if stats["authentication_failed"]:
+        print(
+            f"dualrate remote: authentication failed on {stats['authentication_failed']} "
+            "datagrams: wrong key?",
+            file=sys.stderr,
+        )
     return 0

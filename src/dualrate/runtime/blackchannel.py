@@ -8,7 +8,9 @@ error                               detection
 ==================================  ===========================================================
 corruption                          the HMAC tag (``tag``), or a malformed packet (``size``...)
 masquerade, insertion               the tag: a valid tag cannot be made without the key
-addressing                          ``direction`` and ``plant_id`` inside the tagged header
+addressing                          ``direction`` and ``plant_id`` inside the tagged header;
+                                    at the remote, a new session on a plant id whose owner
+                                    is live is ``owned`` (``owner_live``)
 repetition, incorrect sequence      sequence number and an anti-replay window of 64 (RFC 4303)
 loss                                sequence gaps (``gaps``: numbers still missing)
 malformed content                   the decoder's bounds (``length``, ``value``, ``applied``)
@@ -22,6 +24,10 @@ unacceptable delay                  a control packet for a period older than the
 Sessions: each process start draws a session id whose top 48 bits are the wall-clock start
 time in ms and low 16 bits random (:func:`new_session`). A receiver follows a sender to a
 *newer* session (a restart) and resets its window; packets of an older session are refused.
+At the remote, ``owner_live`` says whether the session a plant id follows is still live (the
+remote's rule: a measurement obeyed within ``LIVE_PERIODS``); a newer session of a live plant
+id is then refused as ``owned`` instead of followed, so a second local cannot take a running
+plant over.
 
 Examples
 --------
@@ -44,6 +50,7 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from dualrate.runtime import protocol as P
@@ -52,10 +59,12 @@ WINDOW = 64
 
 
 class Rejected(Exception):
-    """A datagram refused by the safety layer; ``reason`` names the check."""
+    """A datagram refused by the safety layer; ``reason`` names the check, ``datagram`` is
+    the decoded datagram when it was refused after decoding (its tag verified)."""
 
-    def __init__(self, reason: str) -> None:
+    def __init__(self, reason: str, datagram: P.Datagram | None = None) -> None:
         self.reason = reason
+        self.datagram = datagram
         super().__init__(reason)
 
 
@@ -148,12 +157,19 @@ class BlackChannel:
         32-byte key; ``None`` accepts only insecure packets (``--insecure``).
     expect_direction : int
         :data:`~dualrate.runtime.protocol.MEASUREMENT` at the remote,
-        :data:`~dualrate.runtime.protocol.CONTROL` at the local.
+        :data:`~dualrate.runtime.protocol.CONTROL` at the local (which also takes the
+        remote's :data:`~dualrate.runtime.protocol.REFUSAL`).
     plant_id : int or None
         The only plant id accepted (the local side), or ``None`` for any (the remote).
     steps_per_period : int or None
         ``L N``: a measurement's applied pieces must start before it (``n < L N``), else
         it is refused as ``applied``; ``None`` checks only what the decoder checks.
+    owner_live : callable or None
+        ``owner_live(plant_id, session)``: whether the followed ``session`` of ``plant_id``
+        is live; a newer session is then refused as ``owned``. ``None``: always follow.
+    own_session : int or None
+        The receiver's session (the local): a refusal for another session of its plant id
+        is refused as ``other-session`` before it touches the window.
     """
 
     def __init__(
@@ -163,6 +179,8 @@ class BlackChannel:
         plant_id: int | None = None,
         *,
         steps_per_period: int | None = None,
+        owner_live: Callable[[int, int], bool] | None = None,
+        own_session: int | None = None,
     ) -> None:
         if key is not None and len(key) != P.KEY_SIZE:
             raise ValueError("key: must be 32 bytes")
@@ -172,12 +190,17 @@ class BlackChannel:
         self.expect_direction = expect_direction
         self.plant_id = plant_id
         self.steps_per_period = steps_per_period
+        self.owner_live = owner_live
+        self.own_session = own_session
+        self._directions = (
+            (P.CONTROL, P.REFUSAL) if expect_direction == P.CONTROL else (expect_direction,)
+        )
         self.stats = Stats()
         self._peers: dict[int, _Peer] = {}
 
-    def _refuse(self, reason: str) -> Rejected:
+    def _refuse(self, reason: str, d: P.Datagram | None = None) -> Rejected:
         self.stats.reject(reason)
-        return Rejected(reason)
+        return Rejected(reason, d)
 
     def accept(self, data: bytes) -> P.Datagram:
         """The datagram if every check passes; else :class:`Rejected` (counted)."""
@@ -186,20 +209,25 @@ class BlackChannel:
             d = P.decode(data, self.key)
         except P.ProtocolError as exc:
             raise self._refuse(exc.reason) from None
-        if d.direction != self.expect_direction:
+        if d.direction not in self._directions:
             raise self._refuse("direction")
         if self.plant_id is not None and d.plant_id != self.plant_id:
             raise self._refuse("plant")
         LN = self.steps_per_period
         if LN is not None and d.applied and d.applied[-1][0] >= LN:
             raise self._refuse("applied")
+        r = d.refusal
+        if r is not None and self.own_session is not None and r.session != self.own_session:
+            raise self._refuse("other-session")
         peer = self._peers.get(d.plant_id)
         if peer is None:
             peer = self._peers[d.plant_id] = _Peer(d.session)
             self.stats.sessions += 1
         elif d.session < peer.session:
-            raise self._refuse("old-session")
+            raise self._refuse("old-session", d)
         elif d.session > peer.session:
+            if self.owner_live is not None and self.owner_live(d.plant_id, peer.session):
+                raise self._refuse("owned", d)
             peer.session, peer.window = d.session, ReplayWindow()
             self.stats.sessions += 1
         verdict = peer.window.check(d.seq)

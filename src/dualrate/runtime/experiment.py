@@ -147,7 +147,7 @@ def run_one(
     folder.mkdir(parents=True, exist_ok=True)
     run = Run(strategy, folder)
     key_file = run.path("link.key")
-    write_key(key_file)
+    write_key(key_file, force=True)
     common = ["--scenario", scenario, "--time-scale", f"{time_scale:g}"]
     rt = ["--rt-priority", str(rt_priority)]
     remote = children.start(

@@ -2,7 +2,10 @@
 
 A key file holds the 32-byte HMAC key of :mod:`dualrate.runtime.protocol`, either as 32
 raw bytes or as 64 hexadecimal characters (surrounding whitespace ignored). A missing,
-short or malformed file is an :class:`~dualrate.errors.InputError` (exit 2).
+short or malformed file is an :class:`~dualrate.errors.InputError` (exit 2). A key file that
+its group or others may read gets a warning on stderr, as ssh gives for a private key
+(:func:`permission_warning`); ``dualrate keygen`` writes one with mode 0600
+(:func:`write_key`).
 
 >>> import tempfile, os
 >>> d = tempfile.mkdtemp()
@@ -16,7 +19,9 @@ from __future__ import annotations
 
 import os
 import secrets
+import stat
 import string
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -37,8 +42,12 @@ def load_key(path: str | Path | None, *, field: str = "--key-file") -> bytes | N
     name = str(path)
     try:
         data = Path(path).read_bytes()
+        mode = os.stat(path).st_mode
     except OSError as exc:
         raise InputError(name, field, exc.strerror or "cannot be read") from None
+    warning = permission_warning(name, mode)
+    if warning is not None:
+        print(warning, file=sys.stderr, flush=True)
     if len(data) == KEY_SIZE:
         return data
     text = data.strip()
@@ -51,11 +60,33 @@ def load_key(path: str | Path | None, *, field: str = "--key-file") -> bytes | N
     )
 
 
-def write_key(path: str | Path) -> bytes:
-    """Write a fresh random key as 64 hex characters (mode 0600) and return it."""
+def permission_warning(name: str, mode: int) -> str | None:
+    """The warning for a key file of ``mode`` that its group or others may read, else ``None``.
+
+    >>> permission_warning("k", 0o100644)
+    'WARNING: key file k is readable by others (mode 0644); chmod 600 k'
+    >>> permission_warning("k", 0o100600) is None
+    True
+    """
+    if not mode & (stat.S_IRGRP | stat.S_IROTH):
+        return None
+    return (
+        f"WARNING: key file {name} is readable by others (mode {stat.S_IMODE(mode):04o}); "
+        f"chmod 600 {name}"
+    )
+
+
+def write_key(path: str | Path, *, force: bool = False) -> bytes:
+    """Write a fresh random key as 64 hex characters, mode 0600, and return it.
+
+    The file is created (``FileExistsError`` if it exists) unless ``force``, which replaces
+    it and sets its mode to 0600 whatever it was.
+    """
     key = secrets.token_bytes(KEY_SIZE)
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    flags = os.O_WRONLY | os.O_CREAT | (os.O_TRUNC if force else os.O_EXCL)
+    fd = os.open(path, flags, 0o600)
     with os.fdopen(fd, "w") as f:
+        os.fchmod(f.fileno(), 0o600)
         f.write(key.hex() + "\n")
     return key
 

@@ -24,6 +24,13 @@ current one is refused, ``late`` when older (unacceptable delay, the predictions
 control packets missing in a row) it goes to the configured fallback; entering and leaving
 it is logged with k and the mode.
 
+Each measurement carries the loop's fingerprint (:mod:`~dualrate.runtime.fingerprint`). A
+refusal from the remote (:mod:`~dualrate.runtime.refusals`) ends the run at once, with
+:attr:`~LocalSession.refusal` naming the cause: the field that differs, an owned plant id,
+or (only while no valid control packet has arrived, from
+:data:`~dualrate.runtime.refusals.AUTH_STOP` datagrams on) a failed authentication on either
+side.
+
 Examples
 --------
 >>> from dualrate.scenarios import load_scenario
@@ -55,9 +62,12 @@ from dualrate.estimation import Piece, applied_pieces
 from dualrate.messages import ControlPacket
 from dualrate.nodes import Action, Actuator, RemoteController, start_at_rest
 from dualrate.period import Event, Refused
+from dualrate.runtime import protocol as P
 from dualrate.runtime.blackchannel import BlackChannel, Rejected
+from dualrate.runtime.fingerprint import Fingerprint
 from dualrate.runtime.protocol import CONTROL, MAX_PIECE_N, MAX_PIECES, Datagram, encode
 from dualrate.runtime.records import PeriodRecord
+from dualrate.runtime.refusals import AUTH_REASONS, AuthWatch, refusal_reason
 from dualrate.sensing import sensor_noise
 from dualrate.strategies import Strategy
 from dualrate.system import System
@@ -132,6 +142,9 @@ class LocalSession:
         ``(k, "enter" | "leave")`` of every change of the fallback state.
     recv_rl : int
         Control packets taken by the actuator.
+    refusal : dict or None
+        Why the run was ended by the remote or a failed authentication: ``{"k": the first
+        refused measurement's period, "reason": one line}``; ``None`` otherwise.
     """
 
     def __init__(
@@ -158,7 +171,9 @@ class LocalSession:
         self.plant_id = plant_id
         self.session_id = session_id
         self.periods = whole_periods(config, duration)
-        self.channel = BlackChannel(key, CONTROL, plant_id=plant_id)
+        self.channel = BlackChannel(key, CONTROL, plant_id=plant_id, own_session=session_id)
+        self.fingerprint = Fingerprint.of(system, strategy)
+        self._digest = self.fingerprint.digest
         self.actuator = Actuator(config, strategy.kind)
         primer = RemoteController.for_system(system, strategy)
         self._estimates = primer.estimates  # the remote needs the applied pieces
@@ -187,6 +202,8 @@ class LocalSession:
         self.applied: Counter[str] = Counter()
         self.fallbacks: list[tuple[int, str]] = []
         self.recv_rl = 0
+        self.refusal: dict[str, object] | None = None
+        self._auth = AuthWatch(session_id)
 
     # -- time ----------------------------------------------------------------------------
     def get_timer(self) -> float | None:
@@ -255,6 +272,7 @@ class LocalSession:
                 x=x,
                 u_last=self._u_last,
                 applied=self._prev_pieces if self._estimates else (),
+                fingerprint=self._digest,
             )
         )
         self._seq = (self._seq + 1) & 0xFFFFFFFF
@@ -269,7 +287,16 @@ class LocalSession:
         """A datagram arrived at ``now`` (scenario s); returns the action to apply at once."""
         try:
             d = self.channel.accept(data)
-        except Rejected:
+        except Rejected as exc:
+            if exc.reason in AUTH_REASONS:
+                self._stop(self._auth.failure(data, self._k))
+            return None
+        if d.refusal is not None:
+            if d.refusal.reason == P.REFUSE_AUTH:  # unauthenticated (we hold no key)
+                self._stop(self._auth.notice(d.k, d.refusal.count))
+            else:
+                why = refusal_reason(d.refusal, self.fingerprint, self.plant_id)
+                self._stop((d.k, why), authenticated=True)
             return None
         pkt = ControlPacket(k=d.k, u_pi=d.u_pi, measured=d.measured, plant_id=d.plant_id)
         a = self.actuator.on_packet(pkt, now)
@@ -289,6 +316,16 @@ class LocalSession:
         tm = self.config.timing
         n = tm.steps(now - self.actuator.k * tm.NT)
         return self._count(a, now, min(max(n, self._pieces[-1][0]), tm.steps_per_period - 1))
+
+    # -- refusals ---------------------------------------------------------------------------
+    def _stop(self, verdict: tuple[int, str] | None, *, authenticated: bool = False) -> None:
+        """End the run on ``(k, reason)``: at once for an authenticated refusal, on a failed
+        authentication only while no valid control packet has arrived."""
+        if verdict is None or self.refusal is not None:
+            return
+        if authenticated or self.recv_rl == 0:
+            self.refusal = {"k": verdict[0], "reason": verdict[1]}
+            self.close()
 
     # -- bookkeeping -----------------------------------------------------------------------
     def _count(self, a: Action, now: float, n: int) -> Action:

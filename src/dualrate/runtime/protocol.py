@@ -7,7 +7,7 @@ field      type    meaning
 =========  ======  ==========================================================
 magic      2s      ``b"DR"``
 version    B       :data:`VERSION`
-direction  B       1 = measurement (local -> remote), 2 = control (remote -> local)
+direction  B       1 = measurement (local -> remote), 2 = control, 3 = refusal (remote -> local)
 flags      H       bit 0: measured (control); bit 1: insecure (no key, zero tag)
 plant_id   I       plant identifier
 session    Q       sender's session id, random at each process start
@@ -16,10 +16,13 @@ k          i       sensor-period index
 sent_at    d       sender's clock at sending, s
 =========  ======  ==========================================================
 
-Measurement payload: ``y`` (d), ``u_last`` (d), ``nx`` (B), ``np`` (B), then ``nx`` doubles of
-state and ``np`` pieces ``(n, u)`` (H, d) of what the actuator applied over the previous period
-(output sensing; ``np = 0`` with state sensing, ``nx = 0`` with output sensing).
+Measurement payload: ``fingerprint`` (8s, :mod:`dualrate.runtime.fingerprint`: what the
+remote must agree on), ``y`` (d), ``u_last`` (d), ``nx`` (B), ``np`` (B), then ``nx`` doubles
+of state and ``np`` pieces ``(n, u)`` (H, d) of what the actuator applied over the previous
+period (output sensing; ``np = 0`` with state sensing, ``nx = 0`` with output sensing).
 Control payload: ``n`` (B) = H + 1, then ``n`` doubles ``u_PI,k .. u^_PI,k+H``.
+Refusal payload (:class:`Refusal`): ``reason`` (B), the refused local ``session`` (Q),
+``count`` (I), ``nf`` (B), then ``nf`` bytes of the remote's fingerprint fields.
 Tag: HMAC-SHA256 over header and payload, truncated to 16 bytes (as RFC 4868 does); sixteen
 zero bytes with the insecure flag when no key is used.
 
@@ -39,7 +42,7 @@ Examples
 >>> decode(encode(m, key), key).applied
 ((0, 0.1), (40, 0.2))
 >>> len(encode(m, key))
-88
+96
 """
 
 from __future__ import annotations
@@ -52,12 +55,25 @@ from hashlib import sha256
 from itertools import pairwise
 
 MAGIC = b"DR"
-VERSION = 2
-"""Version 2: the measurement carries the applied pieces (output sensing)."""
+VERSION = 3
+"""Version 3: the measurement carries the loop's fingerprint, and the remote may answer with a
+refusal (version 2: the applied pieces of output sensing)."""
 MEASUREMENT = 1
 """Direction of a measurement: local -> remote (the lr link)."""
 CONTROL = 2
 """Direction of a control packet: remote -> local (the rl link)."""
+REFUSAL = 3
+"""Direction of a refusal: remote -> local, in answer to a measurement it does not obey."""
+REFUSE_MISMATCH = 1
+"""Refusal reason: the measurement's fingerprint differs from the remote's."""
+REFUSE_OWNED = 2
+"""Refusal reason: the plant id is owned by another, live session."""
+REFUSE_AUTH = 3
+"""Refusal reason: the remote failed to authenticate ``count`` datagrams from this address
+(sent without a tag: the sender cannot hold the remote's key)."""
+FINGERPRINT_SIZE = 8
+MAX_FIELDS = 64
+"""Bytes of fingerprint fields a refusal may carry."""
 FLAG_MEASURED = 0x1
 FLAG_INSECURE = 0x2
 TAG_SIZE = 16
@@ -71,7 +87,8 @@ MAX_PIECE_N = 0xFFFF
 """Largest ``n`` (basic periods from the period start) a piece can carry (uint16)."""
 
 _HEADER = struct.Struct("!2sBBHIQIid")
-_MEAS = struct.Struct("!ddBB")
+_MEAS = struct.Struct(f"!{FINGERPRINT_SIZE}sddBB")
+_REFUSAL = struct.Struct("!BQIB")
 _PIECE = struct.Struct("!Hd")
 _CTRL = struct.Struct("!B")
 HEADER_SIZE = _HEADER.size
@@ -80,6 +97,7 @@ MAX_SIZE = (
     + max(
         _MEAS.size + 8 * MAX_STATES + _PIECE.size * MAX_PIECES,
         _CTRL.size + 8 * MAX_ACTIONS,
+        _REFUSAL.size + MAX_FIELDS,
     )
     + TAG_SIZE
 )
@@ -91,6 +109,30 @@ class ProtocolError(ValueError):
     def __init__(self, reason: str, detail: str = "") -> None:
         self.reason = reason
         super().__init__(f"{reason}: {detail}" if detail else reason)
+
+
+@dataclass(frozen=True)
+class Refusal:
+    """Why the remote does not obey a measurement (the payload of a :data:`REFUSAL`).
+
+    Attributes
+    ----------
+    reason : int
+        :data:`REFUSE_MISMATCH`, :data:`REFUSE_OWNED` or :data:`REFUSE_AUTH`.
+    session : int
+        The local session refused (a refusal for another session is not the receiver's).
+    count : int
+        :data:`REFUSE_AUTH`: datagrams from the local's address that failed authentication.
+    fields : bytes
+        The remote's fingerprint fields (:meth:`Fingerprint.encode
+        <dualrate.runtime.fingerprint.Fingerprint.encode>`), for the local to name the field
+        that differs.
+    """
+
+    reason: int
+    session: int
+    count: int = 0
+    fields: bytes = b""
 
 
 @dataclass(frozen=True)
@@ -116,6 +158,11 @@ class Datagram:
         (:attr:`dualrate.messages.Measurement.applied`; empty with state sensing).
     u_pi : tuple of float
         Control: ``u_PI,k`` and the H estimates.
+    fingerprint : bytes
+        Measurement: :data:`FINGERPRINT_SIZE` bytes, the digest of what the remote must agree
+        on (:class:`~dualrate.runtime.fingerprint.Fingerprint`).
+    refusal : Refusal or None
+        Refusal: why.
     """
 
     direction: int
@@ -130,6 +177,8 @@ class Datagram:
     x: tuple[float, ...] = ()
     u_pi: tuple[float, ...] = ()
     applied: tuple[tuple[int, float], ...] = ()
+    fingerprint: bytes = bytes(FINGERPRINT_SIZE)
+    refusal: Refusal | None = None
 
     @property
     def measured(self) -> bool:
@@ -154,11 +203,24 @@ class Datagram:
         x: tuple[float, ...],
         u_last: float,
         applied: tuple[tuple[int, float], ...] = (),
+        fingerprint: bytes = bytes(FINGERPRINT_SIZE),
     ) -> Datagram:
         """A measurement packet."""
         pieces = tuple((int(n), float(u)) for n, u in applied)
         return cls(
-            MEASUREMENT, plant_id, session, seq, k, sent_at, 0, y, u_last, tuple(x), (), pieces
+            MEASUREMENT,
+            plant_id,
+            session,
+            seq,
+            k,
+            sent_at,
+            0,
+            y,
+            u_last,
+            tuple(x),
+            (),
+            pieces,
+            fingerprint,
         )
 
     @classmethod
@@ -177,6 +239,13 @@ class Datagram:
         flags = FLAG_MEASURED if measured else 0
         return cls(CONTROL, plant_id, session, seq, k, sent_at, flags, u_pi=tuple(u_pi))
 
+    @classmethod
+    def refused(
+        cls, *, plant_id: int, session: int, seq: int, k: int, sent_at: float, refusal: Refusal
+    ) -> Datagram:
+        """A refusal of the measurement of period ``k`` (``session``: the remote's)."""
+        return cls(REFUSAL, plant_id, session, seq, k, sent_at, refusal=refusal)
+
 
 def tag(key: bytes, data: bytes) -> bytes:
     """HMAC-SHA256 of ``data`` truncated to :data:`TAG_SIZE` bytes."""
@@ -192,6 +261,8 @@ def encode(d: Datagram, key: bytes | None) -> bytes:
         MAGIC, VERSION, d.direction, flags, d.plant_id, d.session, d.seq, d.k, d.sent_at
     )
     if d.direction == MEASUREMENT:
+        if len(d.fingerprint) != FINGERPRINT_SIZE:
+            raise ValueError(f"fingerprint: must be {FINGERPRINT_SIZE} bytes")
         if len(d.x) > MAX_STATES:
             raise ValueError("x: too many states")
         if len(d.applied) > MAX_PIECES:
@@ -200,7 +271,7 @@ def encode(d: Datagram, key: bytes | None) -> bytes:
             raise ValueError(f"applied: each n must be in 0..{MAX_PIECE_N}")
         body = b"".join(
             [
-                _MEAS.pack(d.y, d.u_last, len(d.x), len(d.applied)),
+                _MEAS.pack(d.fingerprint, d.y, d.u_last, len(d.x), len(d.applied)),
                 struct.pack(f"!{len(d.x)}d", *d.x),
                 *(_PIECE.pack(n, u) for n, u in d.applied),
             ]
@@ -209,8 +280,13 @@ def encode(d: Datagram, key: bytes | None) -> bytes:
         if not 1 <= len(d.u_pi) <= MAX_ACTIONS:
             raise ValueError("u_pi: need 1 to 64 actions")
         body = _CTRL.pack(len(d.u_pi)) + struct.pack(f"!{len(d.u_pi)}d", *d.u_pi)
+    elif d.direction == REFUSAL:
+        r = d.refusal
+        if r is None or len(r.fields) > MAX_FIELDS:
+            raise ValueError(f"refusal: required, with at most {MAX_FIELDS} bytes of fields")
+        body = _REFUSAL.pack(r.reason, r.session, r.count, len(r.fields)) + r.fields
     else:
-        raise ValueError("direction: must be MEASUREMENT or CONTROL")
+        raise ValueError("direction: must be MEASUREMENT, CONTROL or REFUSAL")
     msg = head + body
     return msg + (bytes(TAG_SIZE) if key is None else tag(key, msg))
 
@@ -254,9 +330,19 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
             raise ProtocolError("insecure", "unauthenticated packet")
         if not hmac.compare_digest(got, tag(key, msg)):
             raise ProtocolError("tag")
-    if direction not in (MEASUREMENT, CONTROL):
+    if direction not in (MEASUREMENT, CONTROL, REFUSAL):
         raise ProtocolError("direction", str(direction))
     off = HEADER_SIZE
+    if direction == REFUSAL:
+        if len(msg) < off + _REFUSAL.size:
+            raise ProtocolError("length")
+        reason, refused, count, nf = _REFUSAL.unpack_from(msg, off)
+        off += _REFUSAL.size
+        if nf > MAX_FIELDS or len(msg) != off + nf:
+            raise ProtocolError("length")
+        _finite(sent_at)
+        r = Refusal(reason, refused, count, msg[off:])
+        return Datagram(direction, plant_id, session, seq, k, sent_at, flags, refusal=r)
     if direction == CONTROL:
         (na,) = _CTRL.unpack_from(msg, off)
         off += _CTRL.size
@@ -267,7 +353,7 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
         return Datagram(direction, plant_id, session, seq, k, sent_at, flags, u_pi=tuple(u))
     if len(msg) < off + _MEAS.size:
         raise ProtocolError("length")
-    y, u_last, nx, npc = _MEAS.unpack_from(msg, off)
+    fp, y, u_last, nx, npc = _MEAS.unpack_from(msg, off)
     off += _MEAS.size
     if nx > MAX_STATES or npc > MAX_PIECES or len(msg) != off + 8 * nx + _PIECE.size * npc:
         raise ProtocolError("length")
@@ -279,8 +365,18 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
     if ns and (ns[0] != 0 or any(b <= a for a, b in pairwise(ns))):
         raise ProtocolError("applied", "pieces must start at n = 0 and increase")
     return Datagram(
-        direction, plant_id, session, seq, k, sent_at, flags, y, u_last, tuple(x), (), pieces
+        direction, plant_id, session, seq, k, sent_at, flags, y, u_last, tuple(x), (), pieces, fp
     )
+
+
+def peek_header(data: bytes) -> tuple[int, int, int] | None:
+    """``(plant_id, session, k)`` of a datagram's header, NOT authenticated, or ``None`` when
+    it is no datagram of this protocol (size, magic, version). The remote uses it to answer a
+    datagram that failed authentication (:data:`REFUSE_AUTH`)."""
+    if not HEADER_SIZE + TAG_SIZE < len(data) <= MAX_SIZE:
+        return None
+    magic, version, _, _, plant_id, session, _, k, _ = _HEADER.unpack_from(data)
+    return (plant_id, session, k) if magic == MAGIC and version == VERSION else None
 
 
 def _finite(*values: float) -> None:

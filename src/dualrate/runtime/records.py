@@ -185,6 +185,7 @@ def local_stats(session: LocalSession, loop: LoopFigures) -> dict[str, Any]:
         "lr_lost_known": sum(1 for r in recs if r.lr_lost),
         "rl_lost": sum(1 for r in recs if r.rl_lost),
         "remote_answered": session.recv_rl > 0,
+        "refusal": session.refusal,
     }
 
 

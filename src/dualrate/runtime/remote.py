@@ -114,6 +114,7 @@ class RemoteServer:
             "packets": packets,
             "sessions": s["sessions"],
             "replaced": s["replaced"],
+            **{k: s[k] for k in ("refused", "authentication_failed", "fingerprint")},
             "compute_ms": percentiles_ms(self.compute),
             "compute_timeout_ms": percentiles_ms(self.compute_timeout),
             "plants": s["plants"],

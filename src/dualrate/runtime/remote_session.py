@@ -22,7 +22,11 @@ Every datagram passes the black channel first
 window, the applied pieces' ``n`` below ``L N``); a measurement after its waiting time is
 refused as ``late``, and one that does not carry what this remote's controller needs (the
 sensed state of the model's order, or with output sensing the applied pieces) as
-``sensing``. A plant's new session (its local restarted) replaces the old session's
+``sensing``. A measurement whose fingerprint differs from the remote's
+(:mod:`~dualrate.runtime.fingerprint`) is refused as ``mismatch``, and a new session on a
+plant id whose owner is *live* (a measurement obeyed within :data:`LIVE_PERIODS` NT) as
+``owned``; both are answered with a refusal the local reads (:mod:`~dualrate.runtime.refusals`).
+A plant's new session after that (its local restarted) replaces the old session's
 controller. Each plant's controller is built by :meth:`RemoteController.for_system
 <dualrate.nodes.RemoteController.for_system>`, so with output sensing it runs its own state
 estimator; the prediction stage's matrices are shared.
@@ -48,6 +52,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections import Counter, deque
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -56,12 +61,19 @@ from dualrate.messages import ControlPacket, Measurement
 from dualrate.nodes import RemoteController
 from dualrate.prediction import Predictor
 from dualrate.runtime.blackchannel import BlackChannel, Rejected
-from dualrate.runtime.protocol import MEASUREMENT, Datagram, encode
+from dualrate.runtime.fingerprint import Fingerprint
+from dualrate.runtime.protocol import MEASUREMENT, REFUSE_MISMATCH, Datagram, encode
+from dualrate.runtime.refusals import Refusals
 from dualrate.strategies import Strategy
 from dualrate.system import System
 
 CATCH_UP_MAX = 50
 """A measurement more than this many periods ahead of the plant's state restarts it."""
+
+LIVE_PERIODS = 5
+"""A plant id is live while its session's last obeyed measurement is less than this many NT
+old: another session of it is refused (``owned``); after that, a new session (a restart)
+takes the plant over."""
 
 SILENT_PERIODS = 25
 """Consecutive periods without a measurement after which no more estimated packets are sent."""
@@ -131,6 +143,8 @@ class RemoteSession:
         This process's session id (:func:`~dualrate.runtime.blackchannel.new_session`).
     time_scale : float
         Seconds of the session's time (``now``) per scenario second.
+    log : callable or None
+        Receives one line per refused session and per address failing authentication.
 
     Attributes
     ----------
@@ -151,6 +165,7 @@ class RemoteSession:
         wait_lr: float,
         session_id: int,
         time_scale: float = 1.0,
+        log: Callable[[str], None] | None = None,
     ) -> None:
         if not time_scale > 0:
             raise ValueError("time_scale: must be positive")
@@ -161,7 +176,13 @@ class RemoteSession:
         self.key = key
         self.session_id = session_id
         LN = config.timing.steps_per_period
-        self.channel = BlackChannel(key, MEASUREMENT, steps_per_period=LN)
+        self.channel = BlackChannel(
+            key, MEASUREMENT, steps_per_period=LN, owner_live=self._owner_live
+        )
+        self.refusals = Refusals(
+            Fingerprint.of(system, strategy), session_id=session_id, key=key, log=log
+        )
+        self._now = 0.0
         self.period = config.timing.NT * time_scale
         self.wait = wait_lr * time_scale
         self.plants: dict[PlantKey, PlantState] = {}
@@ -207,11 +228,18 @@ class RemoteSession:
     # -- datagrams -------------------------------------------------------------------------
     def receive_datagram(self, data: bytes, addr: Any, now: float) -> None:
         """A datagram arrived from ``addr`` at ``now`` (session time)."""
+        self._now = now
         self._sweep(now)
         try:
             d = self.channel.accept(data)
-        except Rejected:
+        except Rejected as exc:
+            self.refusals.rejected(exc, data, addr, now, self._known_addr)
             return
+        if d.fingerprint != self.refusals.digest:
+            self.channel.revoke("mismatch")
+            self.refusals.refuse(d, addr, REFUSE_MISMATCH, now)
+            return
+        self.refusals.accepted_from(addr)
         if not self._fits(d):
             self.channel.revoke("sensing")
             return
@@ -225,6 +253,7 @@ class RemoteSession:
                 self.counts["replaced"] += 1
         if st is None or d.k - st.next_k > CATCH_UP_MAX:
             st = PlantState(self._controller(d.plant_id, d.k), addr, d.k)
+            st.seq = self.refusals.seq_of(*key)
             self.plants[key] = st
             self.counts["sessions"] += 1
         st.addr, st.last_seen = addr, now
@@ -254,9 +283,18 @@ class RemoteSession:
         the queue is emptied."""
         out = [(encode(replace(d, sent_at=now), self.key), addr) for d, addr in self._outbox]
         self._outbox.clear()
-        return out
+        return out + self.refusals.take()
 
     # -- internals -------------------------------------------------------------------------
+    def _owner_live(self, plant_id: int, session: int) -> bool:
+        """Whether ``session`` of ``plant_id`` had a measurement obeyed within
+        :data:`LIVE_PERIODS` NT (the black channel's ``owner_live``)."""
+        st = self.plants.get((plant_id, session))
+        return st is not None and self._now - st.last_seen < LIVE_PERIODS * self.period
+
+    def _known_addr(self, addr: Any) -> bool:
+        return any(st.addr == addr for st in self.plants.values())
+
     def _fits(self, d: Datagram) -> bool:
         """Whether a measurement carries what the controllers need: the applied pieces for
         the estimator (output sensing), else the state of the model's order for the
@@ -300,6 +338,7 @@ class RemoteSession:
         for key in [k for k, st in self.plants.items() if now - st.last_seen > EXPIRE_S]:
             del self.plants[key]
             self.counts["expired"] += 1
+        self.refusals.sweep(now)
         self._next_sweep = now + SWEEP_S
 
     def stats(self) -> dict[str, Any]:
@@ -329,6 +368,7 @@ class RemoteSession:
             "packets": {k: c[k] for k in ("recv_lr", "sent_rl", "stale_lr", "timeouts")},
             "sessions": c["sessions"],
             "replaced": c["replaced"],
+            **self.refusals.stats(),
             "plants": {
                 f"{pid}:{sess}": {
                     "recv_lr": st.recv_lr,

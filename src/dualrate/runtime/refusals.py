@@ -1,0 +1,321 @@
+"""The remote's answers to the measurements it does not obey (sans-I/O).
+
+A remote that serves a local it disagrees with, or a second local on a running plant, would
+run a loop nobody designed; one that silently drops a wrong key's datagrams leaves the local
+blaming the address. :class:`Refusals` answers each such measurement with a
+:data:`~dualrate.runtime.protocol.REFUSAL` datagram the local can read, and logs one line per
+cause:
+
+========================  ====================================================================
+cause                     answer
+========================  ====================================================================
+fingerprint differs       ``REFUSE_MISMATCH``, authenticated, with the remote's fingerprint
+                          fields: the local names the field that differs and stops
+plant id owned            ``REFUSE_OWNED``, authenticated: another session of the plant id
+                          is live (``owned``), or newer (``old-session``)
+authentication failed     ``REFUSE_AUTH``, **not** authenticated (the sender does not hold
+                          the key), with the count of failed datagrams from that address; only
+                          to an address that never sent a valid datagram, at most
+                          :data:`AUTH_NOTICES` times, and never larger than the datagram it
+                          answers (no amplification). A local stops on it only if it never got
+                          a valid control packet, so a forged one cannot stop a running loop.
+========================  ====================================================================
+
+Every answer carries the refused local's session, and each refused ``(plant id, session)``
+has its own sequence numbers (continued by its control packets should it be obeyed later).
+The tables are bounded (:data:`MAX_TRACKED`) and forgotten after ``EXPIRE_S`` of silence.
+
+Examples
+--------
+>>> from dualrate.runtime import protocol as P
+>>> from dualrate.runtime.blackchannel import Rejected
+>>> from dualrate.runtime.fingerprint import Fingerprint
+>>> fp = Fingerprint(P.VERSION, "di-p", "state", 2, 3, 2, 0.1, 0.001)
+>>> lines = []
+>>> r = Refusals(fp, session_id=9, key=None, log=lines.append)
+>>> m = P.Datagram.measurement(plant_id=1, session=5, seq=0, k=0, sent_at=0.0, y=0.0,
+...                            x=(0.0, 0.0), u_last=0.0)
+>>> r.refuse(m, ("local", 1), P.REFUSE_MISMATCH, now=1.0)
+>>> ((data, addr),) = r.take()
+>>> d = P.decode(data, None)
+>>> (d.direction, d.k, d.refusal.session, Fingerprint.decode(d.refusal.fields) == fp)
+(3, 0, 5, True)
+>>> lines[0][:60]
+'dualrate remote: refuses plant 1 session 5 at local:1: its f'
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from dualrate.runtime import protocol as P
+from dualrate.runtime.blackchannel import Rejected
+from dualrate.runtime.fingerprint import Fingerprint
+
+AUTH_REASONS = frozenset({"tag", "insecure", "secure"})
+"""The decoder's refusals that mean the datagram failed authentication."""
+
+AUTH_NOTICES = 8
+"""Unauthenticated ``REFUSE_AUTH`` answers sent to one address at most."""
+
+MAX_TRACKED = 1024
+"""Refused sessions, and addresses that failed authentication, remembered at most."""
+
+EXPIRE_S = 30.0
+"""Seconds of silence after which a refused session or a failing address is forgotten."""
+
+AUTH_STOP = 2
+"""Datagrams that failed authentication (counted by the remote's notice, or by the local) after
+which a local that never got a valid control packet stops: one may be a corrupted datagram."""
+
+_NOTICE_SIZE = P.HEADER_SIZE + 14 + P.TAG_SIZE  # a REFUSE_AUTH datagram, no fields
+
+
+@dataclass
+class _Refused:
+    seq: int = 0
+    last: float = 0.0
+
+
+@dataclass
+class _Failing:
+    failed: int = 0
+    known: bool = False  # the address also sent valid datagrams (a corrupted one failed)
+    notices: int = 0
+    last: float = 0.0
+
+
+class Refusals:
+    """Builds and counts the remote's refusals; its datagrams go out with the control packets.
+
+    Parameters
+    ----------
+    fingerprint : Fingerprint
+        The remote's own.
+    session_id : int
+        The remote's session id.
+    key : bytes or None
+        The link key (refusals of a mismatch or an owned plant id are authenticated).
+    log : callable or None
+        Receives one line per refused session and per address that fails authentication.
+    """
+
+    def __init__(
+        self,
+        fingerprint: Fingerprint,
+        *,
+        session_id: int,
+        key: bytes | None,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
+        self.fingerprint = fingerprint
+        self.digest = fingerprint.digest
+        self._fields = fingerprint.encode()
+        self.session_id = session_id
+        self.key = key
+        self._log = log
+        self.counts: Counter[str] = Counter()
+        self._refused: dict[tuple[int, int], _Refused] = {}
+        self._failing: dict[Any, _Failing] = {}
+        self._out: list[tuple[bytes, Any]] = []
+
+    def refuse(self, d: P.Datagram, addr: Any, reason: int, now: float) -> None:
+        """Answer the measurement ``d`` from ``addr`` with a refusal (``REFUSE_MISMATCH`` or
+        ``REFUSE_OWNED``)."""
+        key = (d.plant_id, d.session)
+        st = self._refused.get(key)
+        if st is None:
+            if len(self._refused) >= MAX_TRACKED:
+                self.counts["untracked"] += 1
+                return
+            st = self._refused[key] = _Refused()
+            if self._log is not None:
+                why = (
+                    f"its fingerprint differs from this remote's ({_fields_text(self.fingerprint)})"
+                    if reason == P.REFUSE_MISMATCH
+                    else f"plant id {d.plant_id} is owned by another session"
+                )
+                self._log(
+                    f"dualrate remote: refuses plant {d.plant_id} session {d.session} "
+                    f"at {_addr(addr)}: {why}"
+                )
+        st.last = now
+        self.counts["mismatch" if reason == P.REFUSE_MISMATCH else "owned"] += 1
+        refusal = P.Refusal(reason, d.session, 0, self._fields)
+        self._send(d.plant_id, st.seq, d.k, now, refusal, addr, self.key)
+        st.seq = (st.seq + 1) & 0xFFFFFFFF
+
+    def rejected(
+        self, exc: Rejected, data: bytes, addr: Any, now: float, known: Callable[[Any], bool]
+    ) -> None:
+        """A datagram the black channel refused: answer an owned plant id, count and answer
+        an authentication failure (``known(addr)``: whether a plant runs at ``addr``)."""
+        if exc.reason in ("owned", "old-session") and exc.datagram is not None:
+            self.refuse(exc.datagram, addr, P.REFUSE_OWNED, now)
+            return
+        if exc.reason not in AUTH_REASONS:
+            return
+        self.counts["auth_failed"] += 1
+        st = self._failing.get(addr)
+        if st is None:
+            if len(self._failing) >= MAX_TRACKED:
+                return
+            st = self._failing[addr] = _Failing(known=known(addr))
+            if not st.known and self._log is not None:
+                self._log(
+                    f"dualrate remote: authentication failed on datagrams from {_addr(addr)}: "
+                    "wrong key?"
+                )
+        st.failed += 1
+        st.last = now
+        head = P.peek_header(data)
+        if st.known or head is None or st.notices >= AUTH_NOTICES or len(data) < _NOTICE_SIZE:
+            return
+        plant_id, session, k = head
+        refusal = P.Refusal(P.REFUSE_AUTH, session, st.failed)
+        self._send(plant_id, st.notices, k, now, refusal, addr, None)
+        st.notices += 1
+
+    def accepted_from(self, addr: Any) -> None:
+        """A valid datagram came from ``addr``: its failures were corruption, not a key."""
+        if self._failing:
+            st = self._failing.get(addr)
+            if st is not None:
+                st.known = True
+
+    def seq_of(self, plant_id: int, session: int) -> int:
+        """The next sequence number for a session obeyed after it was refused (0 if never)."""
+        st = self._refused.pop((plant_id, session), None)
+        return 0 if st is None else st.seq
+
+    def take(self) -> list[tuple[bytes, Any]]:
+        """The refusals to send with their addresses; the queue is emptied."""
+        out, self._out = self._out, []
+        return out
+
+    def sweep(self, now: float) -> None:
+        """Forget what was silent for :data:`EXPIRE_S`."""
+        for table in (self._refused, self._failing):
+            for k in [k for k, st in table.items() if now - st.last > EXPIRE_S]:
+                del table[k]
+
+    @property
+    def wrong_key(self) -> int:
+        """Datagrams that failed authentication from addresses that never sent a valid one."""
+        return sum(st.failed for st in self._failing.values() if not st.known)
+
+    def stats(self) -> dict[str, Any]:
+        """``refused`` (measurements answered by reason), ``authentication_failed`` (from
+        addresses that never sent a valid datagram: a wrong key), ``fingerprint``."""
+        c = self.counts
+        return {
+            "refused": {r: c[r] for r in ("mismatch", "owned")},
+            "authentication_failed": self.wrong_key,
+            "fingerprint": _fields_text(self.fingerprint),
+        }
+
+    def _send(
+        self,
+        plant_id: int,
+        seq: int,
+        k: int,
+        now: float,
+        refusal: P.Refusal,
+        addr: Any,
+        key: bytes | None,
+    ) -> None:
+        d = P.Datagram.refused(
+            plant_id=plant_id, session=self.session_id, seq=seq, k=k, sent_at=now, refusal=refusal
+        )
+        self._out.append((P.encode(d, key), addr))
+        self.counts["sent"] += 1
+
+
+def _fields_text(fp: Fingerprint) -> str:
+    return (
+        f"strategy {fp.strategy}, sensing {fp.sensing}, order {fp.order}, H {fp.H}, "
+        f"N {fp.N}, T {fp.T:g}, t {fp.t:g}"
+    )
+
+
+def _addr(addr: Any) -> str:
+    if isinstance(addr, tuple) and len(addr) >= 2:
+        return f"{addr[0]}:{addr[1]}"
+    return str(addr)
+
+
+# -- the local's side ------------------------------------------------------------------------
+
+
+def refusal_reason(r: P.Refusal, local: Fingerprint, plant_id: int) -> str:
+    """The line a local ends with on an authenticated refusal ``r``.
+
+    >>> fp = Fingerprint(P.VERSION, "di-p", "state", 2, 3, 2, 0.1, 0.001)
+    >>> theirs = Fingerprint(P.VERSION, "dd-p", "state", 2, 3, 2, 0.1, 0.001)
+    >>> refusal_reason(P.Refusal(P.REFUSE_MISMATCH, 5, 0, theirs.encode()), fp, 1)
+    'remote refuses: strategy: remote dd-p, local di-p'
+    >>> refusal_reason(P.Refusal(P.REFUSE_OWNED, 5), fp, 1)
+    'remote refuses: plant id 1 is owned by another session'
+    """
+    if r.reason == P.REFUSE_MISMATCH:
+        try:
+            why = local.differs(Fingerprint.decode(r.fields))
+        except ValueError:
+            why = None
+        text = why or f"its fingerprint differs (fields {r.fields.hex() or 'none'})"
+    elif r.reason == P.REFUSE_OWNED:
+        text = f"plant id {plant_id} is owned by another session"
+    else:
+        text = f"reason {r.reason}"
+    return f"remote refuses: {text}"
+
+
+class AuthWatch:
+    """The local's count of failed authentications, on either side of the link.
+
+    :meth:`failure` takes a datagram that failed authentication here: the remote's notice
+    (:data:`~dualrate.runtime.protocol.REFUSE_AUTH`, sent without a tag, for ``session``), or a
+    datagram made with another key. Each returns ``(k, reason)`` once :data:`AUTH_STOP`
+    datagrams failed (``k``: the period of the first), else ``None``.
+
+    >>> w = AuthWatch(session=5)
+    >>> w.notice(0, 1) is None, w.notice(1, 2)
+    (True, (0, 'remote refuses: authentication failed on 2 datagrams: wrong key?'))
+    """
+
+    def __init__(self, session: int) -> None:
+        self.session = session
+        self.failed = 0
+        self.first_k: int | None = None
+
+    def failure(self, data: bytes, k: int) -> tuple[int, str] | None:
+        """A datagram that failed authentication here, during period ``k``."""
+        try:
+            d: P.Datagram | None = P.decode(data, None)  # a notice has no tag
+        except P.ProtocolError:
+            d = None
+        r = None if d is None else d.refusal
+        if d is not None and r is not None and r.reason == P.REFUSE_AUTH:
+            if r.session != self.session:
+                return None  # another local's notice (a shared address)
+            return self.notice(d.k, r.count)
+        self.failed += 1
+        if self.first_k is None:
+            self.first_k = k
+        if self.failed < AUTH_STOP:
+            return None
+        return self.first_k, f"authentication failed on {self.failed} datagrams: wrong key?"
+
+    def notice(self, k: int, count: int) -> tuple[int, str] | None:
+        """The remote's notice for the measurement of period ``k``: ``count`` of ours failed."""
+        if self.first_k is None:
+            self.first_k = k
+        if count < AUTH_STOP:
+            return None
+        return (
+            self.first_k,
+            f"remote refuses: authentication failed on {count} datagrams: wrong key?",
+        )
