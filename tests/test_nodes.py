@@ -116,20 +116,21 @@ def test_actuator_leaves_fallback_on_next_packet(cfg: ControllerConfig) -> None:
     assert a is not None and a.source == "actual"
 
 
-def test_di_without_estimates_holds_until_the_packet_then_falls_back_at_the_tick(
+def test_di_without_estimates_holds_until_the_packet_and_falls_back_when_it_is_missing(
     cfg: ControllerConfig,
 ) -> None:
     """Packets without estimates (nominal): the previous period's packet came, so the
-    period starts ``held`` (nothing is missing yet); no packet by the first tick is the
-    fallback, and the next period starts there too."""
+    period is ``held`` until its packet comes (nothing is missing yet); a period that ended
+    without its packet makes the next one start in the fallback."""
     act = started(cfg, "di", ControlPacket(k=0, u_pi=(0.1,)))
     act.value = 0.7
     assert act.begin_period(1, 0.2) == Action(0.7, "held")
     a = act.on_packet(ControlPacket(k=1, u_pi=(0.3,)), now=0.201)
     assert a is not None and a.source == "actual"
     assert act.begin_period(2, 0.4).source == "held"
-    assert act.on_tick(1, 0.5).source == "fallback"
+    assert act.on_tick(1, 0.5) == Action(a.value, "held")
     assert act.begin_period(3, 0.6).source == "fallback"
+    assert act.on_tick(1, 0.7).source == "fallback"
 
 
 def test_remote_uses_estimates_on_lost_measurement(

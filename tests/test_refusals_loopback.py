@@ -163,3 +163,31 @@ def test_a_key_file_readable_by_others_is_warned_about(tmp_path: Path) -> None:
     ):  # fmt: skip
         p = rt.run(args)
         assert p.stderr.splitlines()[0] == warning, p.stderr
+
+
+@rt.realtime
+def test_the_experiments_nominal_run_logs_no_fallback(tmp_path: Path) -> None:
+    """The experiment's nominal run: remote and local ``nominal`` through a relay with
+    ``--no-impairment``. A period enters the fallback only after a period whose packet never
+    came (a loaded machine); none did here in a clean run."""
+    key_file = tmp_path / "k"
+    key = write_key(key_file)
+    with rt.Processes() as procs, rt.remote_thread(key, strategy="nominal") as (_, _, addr):
+        relay = procs.start(
+            ["relay", "--listen", "127.0.0.1:0", "--to", f"{addr[0]}:{addr[1]}"]
+            + ["--no-impairment", "--time-scale", str(rt.SCALE)]
+        )
+        relay_addr = rt.address(relay)
+        p = rt.run(rt.local_args(tmp_path, relay_addr, 10.0, key=key_file, strategy="nominal"))
+        rt.stop(relay)
+    assert p.returncode == 0, p.stderr
+    st = json.loads((tmp_path / "l.json").read_text())
+    rows = log_rows(tmp_path / "l.csv")
+    missing = {int(r["k"]) for r in rows if r["rl_lost"] == "1"}
+    entered = {c["k"] for c in st["fallback_changes"] if c["change"] == "enter"}
+    assert {k - 1 for k in entered} <= missing, (entered, missing)
+    if not missing:
+        assert st["applied"]["fallback"] == 0 and st["fallback_changes"] == []
+        assert "fallback" not in p.stderr, p.stderr
+        assert st["applied"]["held"] == st["periods"] == 50
+    print(f"nominal over the relay: {len(missing)} periods without their packet")

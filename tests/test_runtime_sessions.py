@@ -145,9 +145,10 @@ def test_a_clean_nominal_run_logs_no_fallback_and_counts_none() -> None:
     assert st["sources"] == {"actual": 20}
 
 
-def test_a_nominal_run_whose_packet_is_missing_falls_back_at_the_first_tick() -> None:
-    """The held start lasts until the first fast tick; a packet missing by then is a fallback,
-    logged as such (nominal carries no estimates to ride on)."""
+def test_a_nominal_run_whose_packet_is_missing_falls_back_in_the_next_period() -> None:
+    """A nominal period is held until its packet comes; one that ended without it is a
+    missing packet, and the next period starts in the fallback, logged as such (nominal
+    carries no estimates to ride on)."""
     sc = load_scenario("experiment")
     lines: list[str] = []
     local, plant = local_session(sc, "nominal", duration=2.0, log=lines.append)
@@ -156,9 +157,9 @@ def test_a_nominal_run_whose_packet_is_missing_falls_back_at_the_first_tick() ->
     link.remote = None
     report = link.run()
     src = [r.source for r in report.records]
-    assert src == ["actual"] * 5 + ["fallback"] * 5
-    assert report.stats["fallback_changes"] == [{"k": 5, "change": "enter"}]
+    assert src == ["actual"] * 5 + ["held"] + ["fallback"] * 4
+    assert report.stats["fallback_changes"] == [{"k": 6, "change": "enter"}]
     assert lines == [
-        "dualrate local: k=5 t=1.100: fallback 'hold' (no control packet or estimate: "
+        "dualrate local: k=6 t=1.200: fallback 'hold' (no control packet or estimate: "
         "strategy nominal carries no estimates)"
     ]

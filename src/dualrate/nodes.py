@@ -313,9 +313,10 @@ class Actuator:
 
     def _waits_for_packet(self, k: int) -> bool:
         """DI with packets that carry no estimates (a strategy without prediction: nominal):
-        the previous period's packet arrived, so ``[0, tau)`` holds its last action until
-        this period's packet comes; nothing is missing yet. Without a packet by the first
-        fast tick the actuator goes to its fallback (the DD rule, with ``T`` for ``dd_wait``)."""
+        the previous period's packet arrived, so the period holds its last action until its
+        own packet comes (over a network it cannot come at ``k NT``); nothing is missing yet.
+        A period that ends without its packet is a missing packet: the next one starts in
+        the fallback."""
         s = self.stored
         return s is not None and s.horizon == 0 and s.k == k - 1
 
@@ -357,7 +358,7 @@ class Actuator:
     def on_tick(self, j: int, now: float) -> Action:
         """Fast instant ``j T`` of the period (``j = 1..N-1``)."""
         if self._u_cur is None:
-            if self.kind == "dd" and self.source == "held":
+            if self.source == "held":  # DD before its waiting time; nominal all period
                 return self._set(self.value, "held")
             return self._fallback(now)
         src: Source = "actual" if self._arrived else "predicted"

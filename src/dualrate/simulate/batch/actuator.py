@@ -128,10 +128,7 @@ class BatchActuator:
         self.value = np.where(hc, act, self.value)
         src = np.where(self.arrived, ACTUAL, PREDICTED)
         self.source = np.where(hc, src, self.source)
-        if self.kind == "dd":
-            self._fallback(~hc & (self.source != HELD), now)
-        else:
-            self._fallback(~hc, now)
+        self._fallback(~hc & (self.source != HELD), now)  # held: DD, or nominal waiting
 
     def on_packet(self, mask: BoolArray, pkt: FloatArray, n: IntArray, now0: float) -> None:
         """Mirrors :meth:`dualrate.nodes.Actuator.on_packet` for the runs of ``mask``: the
