@@ -147,3 +147,27 @@ def test_corruption_on_a_working_link_is_not_a_wrong_key() -> None:
     assert st["refusal"] is None and st["sources"] == {"actual": 10}
     rs = remote.stats()
     assert rs["rejected"] == {"tag": 1} and rs["authentication_failed"] == 0 and lines == []
+
+
+def test_a_refused_session_gets_a_bounded_number_of_answers() -> None:
+    """Replays of an old session's measurements are refused each time, answered 8 times."""
+    from dualrate.runtime.refusals import ANSWERS
+
+    sc = load_scenario("experiment")
+    local, plant = local_session(sc, duration=2.0, session_id=100)
+    link = Link(local, remote_session(sc), plant)
+    link.run()
+    old = link.sent["lr"]
+    remote = link.remote
+    assert remote is not None
+    l2, plant2 = local_session(sc, duration=2.0, session_id=150)
+    link2 = Link(l2, remote, plant2, origin=5.0)
+    link2.run(until=6.0)
+    out = []
+    for data in old:  # L1's 10 genuine measurements, replayed to the remote
+        remote.receive_datagram(data, ("10.0.0.9", 1), now=6.0)
+        out += remote.datagrams_to_send(6.0)
+    assert remote.channel.stats.rejected == {"old-session": 10}
+    assert len(out) == ANSWERS and {a for _, a in out} == {("10.0.0.9", 1)}
+    assert all(len(d) == P.HEADER_SIZE + 14 + P.TAG_SIZE for d, _ in out)  # no fields
+    assert link2.run().stats["refusal"] is None

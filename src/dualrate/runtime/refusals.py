@@ -22,8 +22,10 @@ authentication failed     ``REFUSE_AUTH``, **not** authenticated (the sender doe
 ========================  ====================================================================
 
 Every answer carries the refused local's session, and each refused ``(plant id, session)``
-has its own sequence numbers (continued by its control packets should it be obeyed later).
-The tables are bounded (:data:`MAX_TRACKED`) and forgotten after ``EXPIRE_S`` of silence.
+has its own sequence numbers (continued by its control packets should it be obeyed later) and
+gets at most :data:`ANSWERS` answers (a local stops at the first; replays of an old session's
+datagrams are answered no more). The tables are bounded (:data:`MAX_TRACKED`) and forgotten
+after ``EXPIRE_S`` of silence.
 
 Examples
 --------
@@ -61,6 +63,9 @@ AUTH_REASONS = frozenset({"tag", "insecure", "secure"})
 AUTH_NOTICES = 8
 """Unauthenticated ``REFUSE_AUTH`` answers sent to one address at most."""
 
+ANSWERS = 8
+"""Refusals sent to one refused ``(plant id, session)`` at most."""
+
 MAX_TRACKED = 1024
 """Refused sessions, and addresses that failed authentication, remembered at most."""
 
@@ -68,8 +73,9 @@ EXPIRE_S = 30.0
 """Seconds of silence after which a refused session or a failing address is forgotten."""
 
 AUTH_STOP = 2
-"""Datagrams that failed authentication (counted by the remote's notice, or by the local) after
-which a local that never got a valid control packet stops: one may be a corrupted datagram."""
+"""Distinct periods with a datagram that failed authentication (the remote's notice, or one the
+local could not verify) after which a local that never got a valid control packet stops: one
+may be a corrupted datagram (and its copies)."""
 
 _NOTICE_SIZE = P.HEADER_SIZE + 14 + P.TAG_SIZE  # a REFUSE_AUTH datagram, no fields
 
@@ -77,6 +83,7 @@ _NOTICE_SIZE = P.HEADER_SIZE + 14 + P.TAG_SIZE  # a REFUSE_AUTH datagram, no fie
 @dataclass
 class _Refused:
     seq: int = 0
+    sent: int = 0
     last: float = 0.0
 
 
@@ -144,9 +151,13 @@ class Refusals:
                 )
         st.last = now
         self.counts["mismatch" if reason == P.REFUSE_MISMATCH else "owned"] += 1
-        refusal = P.Refusal(reason, d.session, 0, self._fields)
+        if st.sent >= ANSWERS:
+            return
+        fields = self._fields if reason == P.REFUSE_MISMATCH else b""
+        refusal = P.Refusal(reason, d.session, 0, fields)
         self._send(d.plant_id, st.seq, d.k, now, refusal, addr, self.key)
         st.seq = (st.seq + 1) & 0xFFFFFFFF
+        st.sent += 1
 
     def rejected(
         self, exc: Rejected, data: bytes, addr: Any, now: float, known: Callable[[Any], bool]
@@ -278,18 +289,25 @@ class AuthWatch:
 
     :meth:`failure` takes a datagram that failed authentication here: the remote's notice
     (:data:`~dualrate.runtime.protocol.REFUSE_AUTH`, sent without a tag, for ``session``), or a
-    datagram made with another key. Each returns ``(k, reason)`` once :data:`AUTH_STOP`
-    datagrams failed (``k``: the period of the first), else ``None``.
+    datagram made with another key. Each returns ``(k, reason)`` once failures were seen for
+    :data:`AUTH_STOP` distinct periods (``k``: the first; a corrupted datagram and its copies
+    make one), else ``None``.
 
     >>> w = AuthWatch(session=5)
-    >>> w.notice(0, 1) is None, w.notice(1, 2)
-    (True, (0, 'remote refuses: authentication failed on 2 datagrams: wrong key?'))
+    >>> w.notice(0, 1) is None, w.notice(0, 2) is None, w.notice(1, 3)
+    (True, True, (0, 'remote refuses: authentication failed on 3 datagrams: wrong key?'))
     """
 
     def __init__(self, session: int) -> None:
         self.session = session
         self.failed = 0
-        self.first_k: int | None = None
+        self._periods: list[int] = []  # distinct periods with a failure, the first AUTH_STOP
+
+    def _seen(self, k: int) -> bool:
+        """Record a failure in period ``k``; whether AUTH_STOP periods have one."""
+        if k not in self._periods and len(self._periods) < AUTH_STOP:
+            self._periods.append(k)
+        return len(self._periods) >= AUTH_STOP
 
     def failure(self, data: bytes, k: int) -> tuple[int, str] | None:
         """A datagram that failed authentication here, during period ``k``."""
@@ -303,19 +321,15 @@ class AuthWatch:
                 return None  # another local's notice (a shared address)
             return self.notice(d.k, r.count)
         self.failed += 1
-        if self.first_k is None:
-            self.first_k = k
-        if self.failed < AUTH_STOP:
+        if not self._seen(k):
             return None
-        return self.first_k, f"authentication failed on {self.failed} datagrams: wrong key?"
+        return self._periods[0], f"authentication failed on {self.failed} datagrams: wrong key?"
 
     def notice(self, k: int, count: int) -> tuple[int, str] | None:
         """The remote's notice for the measurement of period ``k``: ``count`` of ours failed."""
-        if self.first_k is None:
-            self.first_k = k
-        if count < AUTH_STOP:
+        if not self._seen(k):
             return None
         return (
-            self.first_k,
+            self._periods[0],
             f"remote refuses: authentication failed on {count} datagrams: wrong key?",
         )
