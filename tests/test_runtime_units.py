@@ -258,3 +258,27 @@ def test_measurement_direction_is_expected_at_the_remote() -> None:
     srv.receive_datagram(encode(_control(), KEY), ("127.0.0.1", 4000), now=0.0)
     assert srv.datagrams_to_send(0.0) == [] and srv.channel.stats.rejected == {"direction": 1}
     assert srv.channel.expect_direction == MEASUREMENT
+
+
+def test_a_key_readable_by_others_is_warned_about_once(tmp_path, capsys) -> None:
+    path = tmp_path / "k"
+    key = write_key(path)
+    path.chmod(0o640)
+    assert load_key(path) == key
+    assert capsys.readouterr().err == (
+        f"WARNING: key file {path} is readable by others (mode 0640); chmod 600 {path}\n"
+    )
+    path.chmod(0o600)
+    load_key(path)
+    assert capsys.readouterr().err == ""
+
+
+def test_write_key_refuses_an_existing_file_unless_forced(tmp_path) -> None:
+    path = tmp_path / "k"
+    path.write_text("mine")
+    path.chmod(0o644)
+    with pytest.raises(FileExistsError):
+        write_key(path)
+    assert path.read_text() == "mine"
+    key = write_key(path, force=True)
+    assert load_key(path) == key and path.stat().st_mode & 0o777 == 0o600

@@ -45,19 +45,21 @@ def load_key(path: str | Path | None, *, field: str = "--key-file") -> bytes | N
         mode = os.stat(path).st_mode
     except OSError as exc:
         raise InputError(name, field, exc.strerror or "cannot be read") from None
-    warning = permission_warning(name, mode)
+    text = data.strip()
+    if len(data) == KEY_SIZE:
+        key = data
+    elif len(text) == 2 * KEY_SIZE and all(chr(c) in string.hexdigits for c in text):
+        key = bytes.fromhex(text.decode("ascii"))
+    else:
+        raise InputError(
+            name,
+            field,
+            f"{len(data)} bytes: need {KEY_SIZE} raw bytes or {2 * KEY_SIZE} hex characters",
+        )
+    warning = permission_warning(name, mode)  # a key that is one: a bad file is an error
     if warning is not None:
         print(warning, file=sys.stderr, flush=True)
-    if len(data) == KEY_SIZE:
-        return data
-    text = data.strip()
-    if len(text) == 2 * KEY_SIZE and all(chr(c) in string.hexdigits for c in text):
-        return bytes.fromhex(text.decode("ascii"))
-    raise InputError(
-        name,
-        field,
-        f"{len(data)} bytes: need {KEY_SIZE} raw bytes or {2 * KEY_SIZE} hex characters",
-    )
+    return key
 
 
 def permission_warning(name: str, mode: int) -> str | None:
