@@ -13,7 +13,7 @@ import pytest
 
 from dualrate.runtime import protocol as P
 from dualrate.runtime.fingerprint import Fingerprint
-from dualrate.runtime.refusals import AUTH_STOP
+from dualrate.runtime.impairment import Impairer, Impairment
 from dualrate.runtime.remote_session import RemoteSession
 from dualrate.scenarios import load_scenario
 from dualrate.strategies import get
@@ -87,8 +87,8 @@ def test_a_wrong_key_is_named_on_both_sides(
     local_key: bytes | None, remote_key: bytes | None
 ) -> None:
     """The remote cannot authenticate the local's measurements: it counts them and tells the
-    local so, without a tag (the local cannot hold its key); the local, never answered,
-    stops on the second notice."""
+    local so, without a tag (the local cannot hold its key), with the digest of what it got;
+    the local, never answered, finds its own measurement in it and stops."""
     sc = load_scenario("experiment")
     lines: list[str] = []
     remote = RemoteSession(
@@ -96,12 +96,12 @@ def test_a_wrong_key_is_named_on_both_sides(
     )
     local, plant = local_session(sc, duration=10.0, key=local_key)
     st = Link(local, remote, plant).run().stats
-    reason = f"remote refuses: authentication failed on {AUTH_STOP} datagrams: wrong key?"
+    reason = "remote refuses: authentication failed on 1 datagram: wrong key?"
     assert st["refusal"] == {"k": 0, "reason": reason}
     within_two_periods(st)
-    assert st["periods"] == AUTH_STOP  # the second notice answers period 1's measurement
+    assert st["periods"] == 1  # the notice answers period 0's measurement
     rs = remote.stats()
-    assert rs["authentication_failed"] == AUTH_STOP and rs["accepted"] == 0
+    assert rs["authentication_failed"] == 1 and rs["accepted"] == 0
     assert lines == [
         "dualrate remote: authentication failed on datagrams from 10.0.0.1:4000: wrong key?"
     ]
@@ -171,3 +171,61 @@ def test_a_refused_session_gets_a_bounded_number_of_answers() -> None:
     assert len(out) == ANSWERS and {a for _, a in out} == {("10.0.0.9", 1)}
     assert all(len(d) == P.HEADER_SIZE + 14 + P.TAG_SIZE for d, _ in out)  # no fields
     assert link2.run().stats["refusal"] is None
+
+
+class FirstCorrupted(Impairer):
+    """Flips a bit of the first ``n`` datagrams (in the payload: the header stays readable)."""
+
+    def __init__(self, n: int) -> None:
+        super().__init__(Impairment(), "lr", seed=0)
+        self.left = n
+
+    def process(self, data: bytes, now: float):  # type: ignore[no-untyped-def]
+        if self.left > 0:
+            self.left -= 1
+            data = data[:60] + bytes([data[60] ^ 1]) + data[61:]
+        return super().process(data, now)
+
+
+def test_measurements_corrupted_before_any_answer_are_not_a_wrong_key() -> None:
+    """The first three measurements fail their tag at the remote, which has heard nothing valid
+    from the address yet: it sends its notices, but their digests are not of what the local
+    sent, so the local runs on; once a valid one comes, the remote blames no key."""
+    sc = load_scenario("experiment")
+    lines: list[str] = []
+    remote = RemoteSession(
+        sc.system(), get("di-p"), KEY, wait_lr=0.08, session_id=200, log=lines.append
+    )
+    local, plant = local_session(sc, duration=4.0)
+    st = Link(local, remote, plant, lr=FirstCorrupted(3)).run().stats
+    assert st["refusal"] is None and st["periods"] == 20
+    assert st["rejected"] == {"insecure": 3}  # the three notices, not taken
+    assert st["sources"]["actual"] == 17
+    rs = remote.stats()
+    assert rs["rejected"] == {"tag": 3} and rs["authentication_failed"] == 0
+    assert len(lines) == 1  # the first failure from the address is logged when it happens
+
+
+def test_a_fingerprint_corrupted_on_an_insecure_link_stops_nothing() -> None:
+    """Without a key a flipped fingerprint byte goes unnoticed on the way: the remote refuses
+    that measurement (an unknown session: it answers with its fields; a session it serves: it
+    drops it), and the local, whose fingerprint the remote's fields equal, runs on."""
+    sc = load_scenario("experiment")
+    remote = remote_session(sc, key=None)
+    local, plant = local_session(sc, duration=2.0, key=None)
+
+    class Flip(FirstCorrupted):
+        def process(self, data: bytes, now: float):  # type: ignore[no-untyped-def]
+            self.seen = getattr(self, "seen", 0) + 1
+            if self.seen in (1, 6):  # periods 0 and 5
+                i = P.HEADER_SIZE  # the fingerprint's first byte
+                data = data[:i] + bytes([data[i] ^ 1]) + data[i + 1 :]
+            return Impairer.process(self, data, now)
+
+    st = Link(local, remote, plant, lr=Flip(0)).run().stats
+    assert st["refusal"] is None and st["periods"] == 10
+    rs = remote.stats()
+    assert rs["rejected"] == {"mismatch": 2} and rs["refused"]["mismatch"] == 1  # period 0
+    # 8 answers, the estimated packet of period 5 after the waiting time, the refusal of 0
+    assert st["received"] == 8 + 1 + 1 == st["accepted"]
+    assert st["sources"] == {"predicted": 1, "actual": 9}

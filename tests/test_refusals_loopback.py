@@ -14,7 +14,6 @@ from pathlib import Path
 
 import rt
 from dualrate.runtime.keys import write_key
-from dualrate.runtime.refusals import AUTH_STOP
 
 
 def log_rows(path: Path) -> list[dict[str, str]]:
@@ -121,11 +120,11 @@ def test_a_wrong_key_is_named_by_both_processes(tmp_path: Path) -> None:
         assert remote.stderr is not None
         remote_err = remote.stderr.read()
     assert p.returncode == 2
-    reason = f"remote refuses: authentication failed on {AUTH_STOP} datagrams: wrong key?"
+    reason = "remote refuses: authentication failed on 1 datagram: wrong key?"
     refused_in_two_periods(tmp_path, "l", reason, p.stderr)
     rs = json.loads(stats.read_text())
     n = rs["authentication_failed"]
-    assert n == rs["rejected"]["tag"] >= AUTH_STOP and rs["accepted"] == 0
+    assert n == rs["rejected"]["tag"] >= 1 and rs["accepted"] == 0
     assert f"dualrate remote: authentication failed on {n} datagrams: wrong key?" in (
         remote_err.splitlines()
     ), remote_err

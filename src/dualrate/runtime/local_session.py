@@ -27,9 +27,8 @@ it is logged with k and the mode.
 Each measurement carries the loop's fingerprint (:mod:`~dualrate.runtime.fingerprint`). A
 refusal from the remote (:mod:`~dualrate.runtime.refusals`) ends the run at once, with
 :attr:`~LocalSession.refusal` naming the cause: the field that differs, an owned plant id,
-or (only while no valid control packet has arrived, from
-:data:`~dualrate.runtime.refusals.AUTH_STOP` datagrams on) a failed authentication on either
-side.
+or (only while no valid control packet has arrived) the remote's notice that one of our
+measurements arrived intact and failed its authentication: another key.
 
 Examples
 --------
@@ -281,6 +280,8 @@ class LocalSession:
         """The queued datagrams, encoded with ``sent_at = now``; the queue is emptied."""
         out = [encode(replace(d, sent_at=now), self.key) for d in self._outbox]
         self._outbox.clear()
+        for data in out:
+            self._auth.sent(data)
         return out
 
     def receive_datagram(self, data: bytes, now: float) -> Action | None:
@@ -289,14 +290,14 @@ class LocalSession:
             d = self.channel.accept(data)
         except Rejected as exc:
             if exc.reason in AUTH_REASONS:
-                self._stop(self._auth.failure(data, self._k))
+                self._stop(self._auth.failure(data))
             return None
         if d.refusal is not None:
             if d.refusal.reason == P.REFUSE_AUTH:  # unauthenticated (we hold no key)
-                self._stop(self._auth.notice(d.k, d.refusal.count))
+                self._stop(self._auth.notice(d.k, d.refusal.count, d.refusal.fields))
             else:
                 why = refusal_reason(d.refusal, self.fingerprint, self.plant_id)
-                self._stop((d.k, why), authenticated=True)
+                self._stop(None if why is None else (d.k, why), authenticated=True)
             return None
         pkt = ControlPacket(k=d.k, u_pi=d.u_pi, measured=d.measured, plant_id=d.plant_id)
         a = self.actuator.on_packet(pkt, now)

@@ -14,11 +14,14 @@ fingerprint differs       ``REFUSE_MISMATCH``, authenticated, with the remote's 
 plant id owned            ``REFUSE_OWNED``, authenticated: another session of the plant id
                           is live (``owned``), or newer (``old-session``)
 authentication failed     ``REFUSE_AUTH``, **not** authenticated (the sender does not hold
-                          the key), with the count of failed datagrams from that address; only
-                          to an address that never sent a valid datagram, at most
-                          :data:`AUTH_NOTICES` times, and never larger than the datagram it
-                          answers (no amplification). A local stops on it only if it never got
-                          a valid control packet, so a forged one cannot stop a running loop.
+                          the key), with the count of failed datagrams from that address and
+                          the digest of the datagram received; only to an address that never
+                          sent a valid datagram, at most :data:`AUTH_NOTICES` times, and never
+                          larger than the datagram it answers (no amplification). A local
+                          stops on it only if the digest is one of its own measurements (the
+                          datagram arrived intact: the keys differ, it was not corrupted) and
+                          it never got a valid control packet, so a forged one cannot stop a
+                          running loop.
 ========================  ====================================================================
 
 Every answer carries the refused local's session, and each refused ``(plant id, session)``
@@ -48,9 +51,10 @@ Examples
 
 from __future__ import annotations
 
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from hashlib import sha256
 from typing import Any
 
 from dualrate.runtime import protocol as P
@@ -72,12 +76,10 @@ MAX_TRACKED = 1024
 EXPIRE_S = 30.0
 """Seconds of silence after which a refused session or a failing address is forgotten."""
 
-AUTH_STOP = 2
-"""Distinct periods with a datagram that failed authentication (the remote's notice, or one the
-local could not verify) after which a local that never got a valid control packet stops: one
-may be a corrupted datagram (and its copies)."""
+KEPT = 16
+"""Digests of its last measurements a local keeps, to recognise a notice for one of them."""
 
-_NOTICE_SIZE = P.HEADER_SIZE + 14 + P.TAG_SIZE  # a REFUSE_AUTH datagram, no fields
+_NOTICE_SIZE = P.HEADER_SIZE + 14 + 16 + P.TAG_SIZE  # a REFUSE_AUTH datagram
 
 
 @dataclass
@@ -186,7 +188,7 @@ class Refusals:
         if st.known or head is None or st.notices >= AUTH_NOTICES or len(data) < _NOTICE_SIZE:
             return
         plant_id, session, k = head
-        refusal = P.Refusal(P.REFUSE_AUTH, session, st.failed)
+        refusal = P.Refusal(P.REFUSE_AUTH, session, st.failed, received_digest(data))
         self._send(plant_id, st.notices, k, now, refusal, addr, None)
         st.notices += 1
 
@@ -261,8 +263,10 @@ def _addr(addr: Any) -> str:
 # -- the local's side ------------------------------------------------------------------------
 
 
-def refusal_reason(r: P.Refusal, local: Fingerprint, plant_id: int) -> str:
-    """The line a local ends with on an authenticated refusal ``r``.
+def refusal_reason(r: P.Refusal, local: Fingerprint, plant_id: int) -> str | None:
+    """The line a local ends with on an authenticated refusal ``r``; ``None`` for a mismatch
+    whose fields are the local's own (the remote got a fingerprint corrupted on an insecure
+    link: nothing differs).
 
     >>> fp = Fingerprint(P.VERSION, "di-p", "state", 2, 3, 2, 0.1, 0.001)
     >>> theirs = Fingerprint(P.VERSION, "dd-p", "state", 2, 3, 2, 0.1, 0.001)
@@ -270,13 +274,19 @@ def refusal_reason(r: P.Refusal, local: Fingerprint, plant_id: int) -> str:
     'remote refuses: strategy: remote dd-p, local di-p'
     >>> refusal_reason(P.Refusal(P.REFUSE_OWNED, 5), fp, 1)
     'remote refuses: plant id 1 is owned by another session'
+    >>> refusal_reason(P.Refusal(P.REFUSE_MISMATCH, 5, 0, fp.encode()), fp, 1) is None
+    True
     """
     if r.reason == P.REFUSE_MISMATCH:
         try:
-            why = local.differs(Fingerprint.decode(r.fields))
+            theirs = Fingerprint.decode(r.fields)
         except ValueError:
-            why = None
-        text = why or f"its fingerprint differs (fields {r.fields.hex() or 'none'})"
+            text = f"its fingerprint differs (fields {r.fields.hex() or 'none'})"
+        else:
+            why = local.differs(theirs)
+            if why is None:
+                return None
+            text = why
     elif r.reason == P.REFUSE_OWNED:
         text = f"plant id {plant_id} is owned by another session"
     else:
@@ -285,51 +295,58 @@ def refusal_reason(r: P.Refusal, local: Fingerprint, plant_id: int) -> str:
 
 
 class AuthWatch:
-    """The local's count of failed authentications, on either side of the link.
+    """The local's reading of the remote's notices that it failed to authenticate our datagrams.
 
-    :meth:`failure` takes a datagram that failed authentication here: the remote's notice
-    (:data:`~dualrate.runtime.protocol.REFUSE_AUTH`, sent without a tag, for ``session``), or a
-    datagram made with another key. Each returns ``(k, reason)`` once failures were seen for
-    :data:`AUTH_STOP` distinct periods (``k``: the first; a corrupted datagram and its copies
-    make one), else ``None``.
+    A notice (:data:`~dualrate.runtime.protocol.REFUSE_AUTH`, sent without a tag) carries the
+    digest of the datagram the remote received (:func:`received_digest`). The local keeps the
+    digests of its last :data:`KEPT` measurements (:meth:`sent`): a notice for one of them says
+    that the remote got the datagram intact and still could not authenticate it, so the keys
+    differ. One whose digest is not ours answers a datagram corrupted on the way (or is
+    forged) and is ignored. :meth:`notice` returns ``(k, reason)`` to stop on, else ``None``.
 
     >>> w = AuthWatch(session=5)
-    >>> w.notice(0, 1) is None, w.notice(0, 2) is None, w.notice(1, 3)
-    (True, True, (0, 'remote refuses: authentication failed on 3 datagrams: wrong key?'))
+    >>> w.sent(b"measurement of period 0")
+    >>> w.notice(0, 1, received_digest(b"corrupted on the way")) is None
+    True
+    >>> w.notice(0, 1, received_digest(b"measurement of period 0"))
+    (0, 'remote refuses: authentication failed on 1 datagram: wrong key?')
     """
 
     def __init__(self, session: int) -> None:
         self.session = session
-        self.failed = 0
-        self._periods: list[int] = []  # distinct periods with a failure, the first AUTH_STOP
+        self._sent: deque[bytes] = deque(maxlen=KEPT)
+        self.ignored = 0
 
-    def _seen(self, k: int) -> bool:
-        """Record a failure in period ``k``; whether AUTH_STOP periods have one."""
-        if k not in self._periods and len(self._periods) < AUTH_STOP:
-            self._periods.append(k)
-        return len(self._periods) >= AUTH_STOP
+    def sent(self, data: bytes) -> None:
+        """A measurement went out as ``data``."""
+        self._sent.append(received_digest(data))
 
-    def failure(self, data: bytes, k: int) -> tuple[int, str] | None:
-        """A datagram that failed authentication here, during period ``k``."""
+    def notice(self, k: int, count: int, digest: bytes) -> tuple[int, str] | None:
+        """The remote's notice for the measurement of period ``k``, received as ``digest``;
+        ``count`` datagrams from our address failed there."""
+        if digest not in self._sent:
+            self.ignored += 1
+            return None
+        n = f"{count} datagram" + ("" if count == 1 else "s")
+        return k, f"remote refuses: authentication failed on {n}: wrong key?"
+
+    def failure(self, data: bytes) -> tuple[int, str] | None:
+        """A datagram that failed authentication here: the remote's notice (it has no tag)
+        for this session, else ``None`` (a datagram made with another key, or corrupted)."""
         try:
-            d: P.Datagram | None = P.decode(data, None)  # a notice has no tag
+            d = P.decode(data, None)
         except P.ProtocolError:
-            d = None
-        r = None if d is None else d.refusal
-        if d is not None and r is not None and r.reason == P.REFUSE_AUTH:
-            if r.session != self.session:
-                return None  # another local's notice (a shared address)
-            return self.notice(d.k, r.count)
-        self.failed += 1
-        if not self._seen(k):
             return None
-        return self._periods[0], f"authentication failed on {self.failed} datagrams: wrong key?"
+        r = d.refusal
+        if r is None or r.reason != P.REFUSE_AUTH or r.session != self.session:
+            return None
+        return self.notice(d.k, r.count, r.fields)
 
-    def notice(self, k: int, count: int) -> tuple[int, str] | None:
-        """The remote's notice for the measurement of period ``k``: ``count`` of ours failed."""
-        if not self._seen(k):
-            return None
-        return (
-            self._periods[0],
-            f"remote refuses: authentication failed on {count} datagrams: wrong key?",
-        )
+
+def received_digest(data: bytes) -> bytes:
+    """What a ``REFUSE_AUTH`` notice carries of the datagram it answers: its SHA-256, 16 bytes.
+
+    >>> len(received_digest(b"x"))
+    16
+    """
+    return sha256(data).digest()[:16]

@@ -39,7 +39,7 @@ Examples
 >>> sc = load_scenario("paper")
 >>> remote = RemoteSession(sc.system(), get("di-p"), None, wait_lr=0.08, session_id=7)
 >>> m = P.Datagram.measurement(plant_id=1, session=5, seq=0, k=0, sent_at=0.0, y=0.0,
-...                            x=(0.0, 0.0), u_last=0.0)
+...                            x=(0.0, 0.0), u_last=0.0, fingerprint=remote.refusals.digest)
 >>> remote.receive_datagram(P.encode(m, None), ("local", 1), now=10.0)
 >>> [(P.decode(d, None).k, addr) for d, addr in remote.datagrams_to_send(10.0)]
 [(0, ('local', 1))]
@@ -237,7 +237,8 @@ class RemoteSession:
             return
         if d.fingerprint != self.refusals.digest:
             self.channel.revoke("mismatch")
-            self.refusals.refuse(d, addr, REFUSE_MISMATCH, now)
+            if (d.plant_id, d.session) not in self.plants:  # else corrupted (no key): drop
+                self.refusals.refuse(d, addr, REFUSE_MISMATCH, now)
             return
         self.refusals.accepted_from(addr)
         if not self._fits(d):
