@@ -188,5 +188,8 @@ def test_the_experiments_nominal_run_logs_no_fallback(tmp_path: Path) -> None:
     if not missing:
         assert st["applied"]["fallback"] == 0 and st["fallback_changes"] == []
         assert "fallback" not in p.stderr, p.stderr
-        assert st["applied"]["held"] == st["periods"] == 50
+        # held: each period start, and the tick at T of a period whose packet came later
+        after_tick = sum(1 for r in rows if float(r["tau"]) > 0.1)
+        assert st["applied"]["held"] == st["periods"] + after_tick
+        assert st["periods"] == 50
     print(f"nominal over the relay: {len(missing)} periods without their packet")
