@@ -49,7 +49,7 @@ def test_a_remote_that_disagrees_refuses_and_the_local_names_the_field(
     )
     local, plant = local_session(sc, "di-p", duration=10.0)
     st = Link(local, remote, plant).run().stats
-    assert st["refusal"] == {"k": 0, "reason": reason}
+    assert st["refusal"] == {"k": 0, "arrived_k": 0, "reason": reason}
     within_two_periods(st)
     assert st["periods"] == 1  # it stops at the next event: the tick of period 0
     assert st["packets"]["recv_rl"] == 0 and st["fallback_changes"] == []
@@ -97,7 +97,7 @@ def test_a_wrong_key_is_named_on_both_sides(
     local, plant = local_session(sc, duration=10.0, key=local_key)
     st = Link(local, remote, plant).run().stats
     reason = "remote refuses: authentication failed on 1 datagram: wrong key?"
-    assert st["refusal"] == {"k": 0, "reason": reason}
+    assert st["refusal"] == {"k": 0, "arrived_k": 0, "reason": reason}
     within_two_periods(st)
     assert st["periods"] == 1  # the notice answers period 0's measurement
     rs = remote.stats()

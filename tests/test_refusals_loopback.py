@@ -1,7 +1,8 @@
 """Peers that refuse a mismatch, as processes on loopback: each case ends the local with one
-stderr line naming the cause and exit 2, its log and stats written, within 2 NT of the first
-refused measurement (from the log's period count, not the wall clock); keygen and the key
-file's mode.
+stderr line naming the cause and exit 2, its log and stats written, in the period the refusal
+arrived in (from the log's period count, not the wall clock; when it arrives depends on how
+soon a loaded machine lets the remote answer: the 2 NT from the refused measurement are
+asserted exactly in memory, ``test_refusals.py``); keygen and the key file's mode.
 """
 
 from __future__ import annotations
@@ -9,11 +10,13 @@ from __future__ import annotations
 import csv
 import json
 import os
+import time
 from importlib import resources
 from pathlib import Path
 
 import rt
 from dualrate.runtime.keys import write_key
+from dualrate.runtime.remote_session import LIVE_MIN_S, LIVE_PERIODS
 
 
 def log_rows(path: Path) -> list[dict[str, str]]:
@@ -23,13 +26,15 @@ def log_rows(path: Path) -> list[dict[str, str]]:
 
 def refused_in_two_periods(tmp: Path, name: str, reason: str, err: str) -> dict:
     """The local ``name`` ended on ``reason``: one stderr line, its log and stats written,
-    no period after the one following the first refused measurement's."""
+    no period begun after the one the refusal arrived in."""
     assert err.splitlines() == [f"dualrate local: {reason}"], err
     st = json.loads((tmp / f"{name}.json").read_text())
-    assert st["refusal"]["reason"] == reason
+    ref = st["refusal"]
+    assert ref["reason"] == reason and ref["arrived_k"] >= ref["k"]
     rows = log_rows(tmp / f"{name}.csv")
     assert len(rows) == st["periods"] >= 1
-    assert int(rows[-1]["k"]) <= st["refusal"]["k"] + 1  # within 2 NT of the first refusal
+    assert int(rows[-1]["k"]) == ref["arrived_k"]
+    print(f"{reason}: refused measurement k={ref['k']}, the refusal arrived in {ref['arrived_k']}")
     return st
 
 
@@ -69,7 +74,8 @@ def test_a_second_local_on_a_live_plant_id_is_refused_and_the_first_runs_on(
     tmp_path: Path,
 ) -> None:
     """L2 starts while L1 runs on plant id 1: L2 is refused (exit 2, one line), L1 is obeyed
-    to its end. L3, started after L1 stopped, takes the plant id."""
+    to its end. L3, started after L1 stopped (and its plant id is no longer live), takes the
+    plant id."""
     key_file = tmp_path / "k"
     key = write_key(key_file)
     with rt.Processes() as procs, rt.remote_thread(key) as (srv, _, (host, port)):
@@ -80,6 +86,10 @@ def test_a_second_local_on_a_live_plant_id_is_refused_and_the_first_runs_on(
         _, err1 = l1.communicate(timeout=120)
         st1 = json.loads((tmp_path / "l1.json").read_text())
         obeyed = srv.session.stats()["plants"][f"1:{st1['session']}"]["recv_lr"]
+        # L1 stopped; its plant id is free once it is not live (docs/safety.md, Sessions)
+        last = srv.session.plants[(1, st1["session"])].last_seen
+        live = max(LIVE_PERIODS * srv.session.period, LIVE_MIN_S)
+        time.sleep(max(0.0, last + live - time.monotonic()))
         p3 = rt.run(rt.local_args(tmp_path, remote, 2.0, key=key_file, name="l3"))
         rs = srv.session.stats()
     assert p2.returncode == 2

@@ -142,8 +142,8 @@ class LocalSession:
     recv_rl : int
         Control packets taken by the actuator.
     refusal : dict or None
-        Why the run was ended by the remote or a failed authentication: ``{"k": the first
-        refused measurement's period, "reason": one line}``; ``None`` otherwise.
+        Why the remote ended the run: ``{"k": the refused measurement's period, "arrived_k":
+        the period the refusal arrived in, "reason": one line}``; ``None`` otherwise.
     """
 
     def __init__(
@@ -325,7 +325,8 @@ class LocalSession:
         if verdict is None or self.refusal is not None:
             return
         if authenticated or self.recv_rl == 0:
-            self.refusal = {"k": verdict[0], "reason": verdict[1]}
+            now_k = self._k if self._cur is None else self._cur.k  # the period in progress
+            self.refusal = {"k": verdict[0], "arrived_k": now_k, "reason": verdict[1]}
             self.close()
 
     # -- bookkeeping -----------------------------------------------------------------------

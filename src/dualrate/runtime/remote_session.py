@@ -24,7 +24,8 @@ refused as ``late``, and one that does not carry what this remote's controller n
 sensed state of the model's order, or with output sensing the applied pieces) as
 ``sensing``. A measurement whose fingerprint differs from the remote's
 (:mod:`~dualrate.runtime.fingerprint`) is refused as ``mismatch``, and a new session on a
-plant id whose owner is *live* (a measurement obeyed within :data:`LIVE_PERIODS` NT) as
+plant id whose owner is *live* (a measurement obeyed within :data:`LIVE_PERIODS` NT, and
+at least :data:`LIVE_MIN_S`) as
 ``owned``; both are answered with a refusal the local reads (:mod:`~dualrate.runtime.refusals`).
 A plant's new session after that (its local restarted) replaces the old session's
 controller. Each plant's controller is built by :meth:`RemoteController.for_system
@@ -72,8 +73,12 @@ CATCH_UP_MAX = 50
 
 LIVE_PERIODS = 5
 """A plant id is live while its session's last obeyed measurement is less than this many NT
-old: another session of it is refused (``owned``); after that, a new session (a restart)
-takes the plant over."""
+(and :data:`LIVE_MIN_S`) old: another session of it is refused (``owned``); after that, a new
+session (a restart) takes the plant over."""
+
+LIVE_MIN_S = 1.0
+"""Session seconds a plant id stays live at least (a short NT, or a small time scale, must not
+let a stall of its local hand the plant to another)."""
 
 SILENT_PERIODS = 25
 """Consecutive periods without a measurement after which no more estimated packets are sent."""
@@ -291,7 +296,8 @@ class RemoteSession:
         """Whether ``session`` of ``plant_id`` had a measurement obeyed within
         :data:`LIVE_PERIODS` NT (the black channel's ``owner_live``)."""
         st = self.plants.get((plant_id, session))
-        return st is not None and self._now - st.last_seen < LIVE_PERIODS * self.period
+        live = max(LIVE_PERIODS * self.period, LIVE_MIN_S)
+        return st is not None and self._now - st.last_seen < live
 
     def _known_addr(self, addr: Any) -> bool:
         return any(st.addr == addr for st in self.plants.values())
