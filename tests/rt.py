@@ -26,7 +26,8 @@ import pytest
 
 from dualrate.runtime.blackchannel import new_session
 from dualrate.runtime.remote import RemoteServer
-from dualrate.runtime.remote_session import RemoteSession, default_wait_lr
+from dualrate.runtime.remote_plants import default_wait_lr
+from dualrate.runtime.remote_session import RemoteSession
 from dualrate.scenarios import load_scenario
 from dualrate.strategies import get
 

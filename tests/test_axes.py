@@ -18,9 +18,11 @@ from dualrate.errors import InputError
 from dualrate.network.realisation import Realisation
 from dualrate.runtime import protocol as P
 from dualrate.runtime.experiment_axes import path_error, relay_seeds
+from dualrate.runtime.fingerprint import Fingerprint
 from dualrate.runtime.impairment import Impairer, link_impairments
 from dualrate.runtime.plant_io import trajectory
-from dualrate.runtime.remote_session import RemoteSession, default_wait_lr
+from dualrate.runtime.remote_plants import default_wait_lr
+from dualrate.runtime.remote_session import RemoteSession
 from dualrate.scenarios import load_scenario
 from dualrate.scenarios.axes import AXIS_PLANT_IDS, axis_scenario, parse_axes
 from dualrate.simulate import simulate
@@ -76,9 +78,11 @@ def test_path_error_is_the_euclidean_distance_summed() -> None:
 
 
 def measurement(plant_id: int, k: int, y: float) -> bytes:
+    fingerprint = Fingerprint.of(load_scenario("lissajous").system(), get("di-p")).digest
     m = P.Datagram.measurement(
-        plant_id=plant_id, session=5, seq=k, k=k, sent_at=0.0, y=y, x=(y, 0.0), u_last=0.0
-    )
+        plant_id=plant_id, session=5, seq=k, k=k, sent_at=0.0, y=y, x=(y, 0.0), u_last=0.0,
+        fingerprint=fingerprint,
+    )  # fmt: skip
     return P.encode(m, None)
 
 

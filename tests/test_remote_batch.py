@@ -16,6 +16,7 @@ from numpy.testing import assert_allclose
 from dualrate.messages import Measurement
 from dualrate.nodes import RemoteController
 from dualrate.runtime import protocol as P
+from dualrate.runtime.fingerprint import Fingerprint
 from dualrate.runtime.remote_session import RemoteSession
 from dualrate.scenarios import load_scenario
 from dualrate.strategies import STRATEGIES, get
@@ -36,9 +37,13 @@ def system(estimator: str) -> System:
     return sc.variant(estimator=estimator).system()
 
 
-def arrivals(sys_: System, seed: int) -> list[tuple[float, bytes, Any, Measurement]]:
+def arrivals(
+    sys_: System, seed: int, strategy: str
+) -> list[tuple[float, bytes, Any, Measurement]]:
     """Measurements of 1-6 plants over 4-12 periods, each lost with probability 0.3 and
-    delayed by up to 1.5 times the waiting time, sorted by arrival."""
+    delayed by up to 1.5 times the waiting time, sorted by arrival; they carry the
+    fingerprint of ``strategy``'s loop."""
+    fingerprint = Fingerprint.of(sys_, get(strategy)).digest
     rng = np.random.default_rng(seed)
     LN = sys_.config.timing.steps_per_period
     NT = sys_.config.timing.NT
@@ -61,7 +66,7 @@ def arrivals(sys_: System, seed: int) -> list[tuple[float, bytes, Any, Measureme
             )
             d = P.Datagram.measurement(
                 plant_id=pid, session=40 + pid, seq=k, k=k, sent_at=0.0, y=m.y, x=m.x,
-                u_last=m.u_last, applied=m.applied,
+                u_last=m.u_last, applied=m.applied, fingerprint=fingerprint,
             )  # fmt: skip
             t = 10.0 + phase + k * NT + float(rng.uniform(0, 1.5 * WAIT))
             out.append((t, P.encode(d, KEY), ("local", pid), m))
@@ -109,7 +114,7 @@ def test_a_batch_is_answered_as_its_datagrams_one_by_one(
     seed: int, estimator: str, strategy: str, data: st.DataObject
 ) -> None:
     sys_ = system(estimator)
-    items = arrivals(sys_, seed)
+    items = arrivals(sys_, seed, strategy)
     cuts = sorted(data.draw(st.lists(st.integers(0, len(items)), max_size=len(items) // 2)))
     a, b = sessions(sys_, strategy)
     one_by_one = drive(a, items, cuts, batched=False)
@@ -136,7 +141,7 @@ def test_a_batch_is_answered_as_each_plants_own_controller(
     plant's measurements and, where the remote sent an estimated packet or skipped a
     period, its timeouts."""
     sys_ = system(estimator)
-    items = arrivals(sys_, seed)
+    items = arrivals(sys_, seed, strategy)
     cuts = sorted(data.draw(st.lists(st.integers(0, len(items)), max_size=len(items) // 2)))
     remote, _ = sessions(sys_, strategy)
     sent = drive(remote, items, cuts, batched=True)
@@ -164,7 +169,7 @@ def test_the_generated_sets_exercise_losses_late_arrivals_and_catch_up(estimator
     sys_ = system(estimator)
     counts: dict[str, int] = {"timeouts": 0, "stale_lr": 0, "catch_up": 0}
     for seed in range(40):
-        items = arrivals(sys_, seed)
+        items = arrivals(sys_, seed, "di-p")
         remote, _ = sessions(sys_, "di-p")
         sent = drive(remote, items, list(range(0, len(items), 3)), batched=True)
         counts["timeouts"] += remote.counts["timeouts"]

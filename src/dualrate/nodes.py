@@ -45,6 +45,7 @@ from dualrate.messages import ControlPacket, Measurement
 from dualrate.period import Event, PeriodSchedule, Refused
 from dualrate.plant import Plant
 from dualrate.prediction import Prediction, Predictor
+from dualrate.references import PeriodSamples
 from dualrate.strategies import Strategy
 from dualrate.system import System
 
@@ -102,7 +103,7 @@ class RemoteController:
         self.config = config
         self.kind = kind
         self.reference = reference
-        self._references: tuple[Callable[[float], float], dict[int, float]] = (reference, {})
+        self._references = PeriodSamples(config.timing.NT, keep=4 * (config.horizon + 1))
         self.prediction = prediction and config.horizon > 0
         self.plant_id = plant_id
         self._order = model.order
@@ -191,27 +192,16 @@ class RemoteController:
             return None
         return self._step(k, self._last_y, (), 0.0, measured=False)
 
-    def _reference(self, k: int) -> float:
-        """``r(k NT)``, remembered for the next periods (each asks for ``r_k .. r_{k+H}``)."""
-        of, refs = self._references
-        if of is not self.reference:  # a new reference: forget the old one's values
-            self._references = of, refs = self.reference, {}
-        r = refs.get(k)
-        if r is None:
-            if len(refs) > 4 * (self.config.horizon + 1):
-                refs.clear()
-            r = refs[k] = self.reference(k * self.config.timing.NT)
-        return r
-
     def _step(
         self, k: int, y: float, x: tuple[float, ...], u_held: float, measured: bool
     ) -> ControlPacket:
-        r = self._reference(k)
+        r = self._references.at(self.reference, k)
         u = self._pi.update(self._u_prev, self._e_prev, r, y)
         e = r - y
         u_pi: tuple[float, ...] = (u,)
         if self._predictor is not None:
-            refs = [self._reference(k + i) for i in range(self.config.horizon + 1)]
+            at, ref = self._references.at, self.reference
+            refs = [at(ref, k + i) for i in range(self.config.horizon + 1)]
             self._last = self._predictor.predict(
                 k=k, x=x, y=y, u_pi=u, u_pi_prev=self._u_prev, e=e, references=refs, u_held=u_held
             )
@@ -317,9 +307,20 @@ class Actuator:
             return self._set(self.value, "held")
         est = self._estimate(k)
         if est is None:
+            if self._waits_for_packet(k):
+                return self._set(self.value, "held")
             return self._fallback(now)
         self._u_cur = est
         return self._set(self._pd.slot(0, est, self._u_prev), "predicted")
+
+    def _waits_for_packet(self, k: int) -> bool:
+        """DI with packets that carry no estimates (a strategy without prediction: nominal):
+        the previous period's packet arrived, so the period holds its last action until its
+        own packet comes (over a network it cannot come at ``k NT``); nothing is missing yet.
+        A period that ends without its packet is a missing packet: the next one starts in
+        the fallback."""
+        s = self.stored
+        return s is not None and s.horizon == 0 and s.k == k - 1
 
     def on_packet(self, pkt: ControlPacket, now: float) -> Action | Refused | None:
         """A control packet arrives at ``now``.
@@ -359,7 +360,7 @@ class Actuator:
     def on_tick(self, j: int, now: float) -> Action:
         """Fast instant ``j T`` of the period (``j = 1..N-1``)."""
         if self._u_cur is None:
-            if self.kind == "dd" and self.source == "held":
+            if self.source == "held":  # DD before its waiting time; nominal all period
                 return self._set(self.value, "held")
             return self._fallback(now)
         src: Source = "actual" if self._arrived else "predicted"

@@ -156,3 +156,33 @@ def sample(reference: Callable[[float], float], times: Sequence[float] | np.ndar
     if vec is not None:
         return np.asarray(vec(ts), dtype=float)
     return np.array([reference(float(t)) for t in ts], dtype=float)
+
+
+class PeriodSamples:
+    """``r(k NT)`` of a reference by period ``k``, remembered: a remote controller asks for
+    ``r_k .. r_{k+H}`` every period, so each value is computed once.
+
+    At most ``keep`` values are kept (then they are forgotten together); a different
+    reference forgets the values of the previous one.
+
+    >>> s = PeriodSamples(0.2, keep=8)
+    >>> s.at(lambda t: 10 * t, 3)
+    6.000000000000001
+    """
+
+    def __init__(self, NT: float, keep: int) -> None:
+        self.NT = NT
+        self.keep = keep
+        self._of: Callable[[float], float] | None = None
+        self._values: dict[int, float] = {}
+
+    def at(self, reference: Callable[[float], float], k: int) -> float:
+        """``reference(k NT)``."""
+        if reference is not self._of:
+            self._of, self._values = reference, {}
+        r = self._values.get(k)
+        if r is None:
+            if len(self._values) > self.keep:
+                self._values.clear()
+            r = self._values[k] = reference(k * self.NT)
+        return r

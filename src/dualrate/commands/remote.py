@@ -69,10 +69,12 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dualrate.runtime.blackchannel import new_session
+    from dualrate.runtime.local import stderr_line
     from dualrate.runtime.netaddr import parse_addr
     from dualrate.runtime.realtime import enter_realtime
     from dualrate.runtime.remote import RemoteServer
-    from dualrate.runtime.remote_session import RemoteSession, default_wait_lr
+    from dualrate.runtime.remote_plants import default_wait_lr
+    from dualrate.runtime.remote_session import RemoteSession
     from dualrate.runtime.remote_workers import bind_group, run_workers
     from dualrate.runtime.signals import StopFlag
     from dualrate.scenarios import load_scenario
@@ -108,6 +110,7 @@ def run(args: argparse.Namespace) -> int:
             session_id=new_session(),
             time_scale=args.time_scale,
             systems=systems,
+            log=stderr_line,
         )
         server = RemoteServer(session, sock)
         try:
@@ -134,4 +137,10 @@ def run(args: argparse.Namespace) -> int:
         f"dualrate remote: {st['recv_lr']} measurements in, {st['sent_rl']} control packets out",
         file=sys.stderr,
     )
+    if stats["authentication_failed"]:
+        print(
+            f"dualrate remote: authentication failed on {stats['authentication_failed']} "
+            "datagrams: wrong key?",
+            file=sys.stderr,
+        )
     return 0

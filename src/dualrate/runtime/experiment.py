@@ -154,7 +154,7 @@ def run_one(
     folder.mkdir(parents=True, exist_ok=True)
     run = Run(strategy, folder)
     key_file = run.path("link.key")
-    write_key(key_file)
+    write_key(key_file, force=True)
     common = ["--scenario", scenario, "--time-scale", f"{time_scale:g}"]
     rt = ["--rt-priority", str(rt_priority)]
     plant_args, twin = ["--fine-log", str(run.path("fine.csv"))], None

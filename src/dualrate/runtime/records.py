@@ -153,7 +153,7 @@ def local_stats(session: LocalSession, loop: LoopFigures) -> dict[str, Any]:
     taus = [r.tau for r in recs if not r.rl_lost]
     cs = session.channel.stats
     applied = {s: session.applied[s] for s in ("actual", "predicted", "fallback")}
-    if session.actuator.kind == "dd":
+    if session.actuator.kind == "dd" or not session.strategy.prediction:
         applied["held"] = session.applied["held"]
     return {
         "received": cs.received,
@@ -191,6 +191,7 @@ def local_stats(session: LocalSession, loop: LoopFigures) -> dict[str, Any]:
         "rl_lost": sum(1 for r in recs if r.rl_lost),
         "remote_answered": session.recv_rl > 0,
         **loop.plant_io,
+        "refusal": session.refusal,
     }
 
 

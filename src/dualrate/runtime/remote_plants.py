@@ -1,4 +1,5 @@
-"""A plant's books at the remote: :class:`PlantState`, and the session's limits.
+"""A plant's books at the remote: :class:`PlantState`, the session's limits, and its
+waiting time for a measurement (:func:`default_wait_lr`).
 
 :class:`~dualrate.runtime.remote_session.RemoteSession` keeps one :class:`PlantState` per
 ``(plant_id, session)``: its row of the controller table, where to answer, the period it
@@ -7,12 +8,24 @@ expects next, the arrivals it learns the period grid from, and its counters.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
+from dualrate.config import ControllerConfig
+
 CATCH_UP_MAX = 50
 """A measurement more than this many periods ahead of the plant's state restarts it."""
+
+LIVE_PERIODS = 5
+"""A plant id is live while its session's last obeyed measurement is less than this many NT
+(and :data:`LIVE_MIN_S`) old: another session of it is refused (``owned``); after that, a new
+session (a restart) takes the plant over."""
+
+LIVE_MIN_S = 1.0
+"""Session seconds a plant id stays live at least (a short NT, or a small time scale, must not
+let a stall of its local hand the plant to another)."""
 
 SILENT_PERIODS = 25
 """Consecutive periods without a measurement after which no more estimated packets are sent."""
@@ -47,7 +60,31 @@ class PlantState:
     timeouts: int = 0
     stale: int = 0
 
+    def counters(self) -> dict[str, int]:
+        """The plant's packet counters, as the remote's stats give them."""
+        return {
+            "recv_lr": self.recv_lr,
+            "sent_rl": self.sent_rl,
+            "timeouts": self.timeouts,
+            "stale_lr": self.stale,
+        }
+
     @property
     def base(self) -> float:
         """The period grid's origin learnt from the arrivals (earliest ``a_m - m NT``)."""
         return min(self.offsets)
+
+
+def default_wait_lr(config: ControllerConfig, delay_upper: float) -> float:
+    """``tau^lr_max``: the delay law's upper bound, capped at ``NT / 2`` (scenario s).
+
+    A measurement is declared lost only when it is later than any the delay law allows;
+    the estimated packet then still reaches the local side within the period.
+
+    >>> from dualrate.config import ControllerConfig, Timing
+    >>> cfg = ControllerConfig(Timing(T=0.1, N=2, t=0.001), Kp=12.0, Td=0.01, Ti=3.5, M=3)
+    >>> default_wait_lr(cfg, 0.08), default_wait_lr(cfg, float("inf"))
+    (0.08, 0.1)
+    """
+    half = config.timing.NT / 2
+    return delay_upper if math.isfinite(delay_upper) and delay_upper < half else half

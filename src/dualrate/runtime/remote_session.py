@@ -25,8 +25,14 @@ Every datagram passes the black channel first
 window, the applied pieces' ``n`` below ``L N``); a measurement after its waiting time is
 refused as ``late``, and one that does not carry what this remote's controller needs (the
 sensed state of the model's order, or with output sensing the applied pieces) as
-``sensing``. A plant's new session (its local restarted) replaces the old session's
-controller. The estimator's and prediction stage's matrices are computed once.
+``sensing``. A measurement whose fingerprint differs from the remote's
+(:mod:`~dualrate.runtime.fingerprint`) is refused as ``mismatch``, and a new session on a
+plant id whose owner is *live* (a measurement obeyed within
+:data:`~dualrate.runtime.remote_plants.LIVE_PERIODS` NT, and at least
+:data:`~dualrate.runtime.remote_plants.LIVE_MIN_S`) as ``owned``; both are answered with a
+refusal the local reads (:mod:`~dualrate.runtime.refusals`). A plant's new session after
+that (its local restarted) replaces the old session's controller. The estimator's and
+prediction stage's matrices are computed once.
 
 Examples
 --------
@@ -36,7 +42,7 @@ Examples
 >>> sc = load_scenario("paper")
 >>> remote = RemoteSession(sc.system(), get("di-p"), None, wait_lr=0.08, session_id=7)
 >>> m = P.Datagram.measurement(plant_id=1, session=5, seq=0, k=0, sent_at=0.0, y=0.0,
-...                            x=(0.0, 0.0), u_last=0.0)
+...                            x=(0.0, 0.0), u_last=0.0, fingerprint=remote.refusals.digest)
 >>> remote.receive_datagram(P.encode(m, None), ("local", 1), now=10.0)
 >>> [(P.decode(d, None).k, addr) for d, addr in remote.datagrams_to_send(10.0)]
 [(0, ('local', 1))]
@@ -47,19 +53,21 @@ Examples
 from __future__ import annotations
 
 import heapq
-import math
 from collections import Counter
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from dualrate.config import ControllerConfig
 from dualrate.runtime.blackchannel import BlackChannel, Rejected
-from dualrate.runtime.protocol import MEASUREMENT, Datagram, encode_control
+from dualrate.runtime.fingerprint import Fingerprint
+from dualrate.runtime.protocol import MEASUREMENT, REFUSE_MISMATCH, Datagram, encode_control
+from dualrate.runtime.refusals import Refusals
 from dualrate.runtime.remote_plants import (
     CATCH_UP_MAX,
     EXPIRE_S,
+    LIVE_MIN_S,
+    LIVE_PERIODS,
     SILENT_PERIODS,
     SWEEP_S,
     TIMER_BATCH,
@@ -69,21 +77,6 @@ from dualrate.runtime.remote_plants import (
 from dualrate.runtime.remote_table import ControllerTable
 from dualrate.strategies import Strategy
 from dualrate.system import System
-
-
-def default_wait_lr(config: ControllerConfig, delay_upper: float) -> float:
-    """``tau^lr_max``: the delay law's upper bound, capped at ``NT / 2`` (scenario s).
-
-    A measurement is declared lost only when it is later than any the delay law allows;
-    the estimated packet then still reaches the local side within the period.
-
-    >>> from dualrate.config import ControllerConfig, Timing
-    >>> cfg = ControllerConfig(Timing(T=0.1, N=2, t=0.001), Kp=12.0, Td=0.01, Ti=3.5, M=3)
-    >>> default_wait_lr(cfg, 0.08), default_wait_lr(cfg, float("inf"))
-    (0.08, 0.1)
-    """
-    half = config.timing.NT / 2
-    return delay_upper if math.isfinite(delay_upper) and delay_upper < half else half
 
 
 class RemoteSession:
@@ -109,6 +102,8 @@ class RemoteSession:
         Figure 12, :data:`~dualrate.scenarios.axes.AXIS_PLANT_IDS`), each with a table of its
         own; the other plant ids have ``system``. The timing, the controller and the
         sensor must be ``system``'s.
+    log : callable or None
+        Receives one line per refused session and per address failing authentication.
 
     Attributes
     ----------
@@ -133,21 +128,24 @@ class RemoteSession:
         session_id: int,
         time_scale: float = 1.0,
         systems: Mapping[int, System] | None = None,
+        log: Callable[[str], None] | None = None,
     ) -> None:
         if not time_scale > 0:
             raise ValueError("time_scale: must be positive")
         config = system.config
         for pid, other in (systems or {}).items():
             if other.config != config or other.sensor != system.sensor:
-                raise ValueError(f"systems: plant {pid}: timing, controller and sensor must be "
-                                 "the remote's")
+                raise ValueError(f"systems: plant {pid}: config and sensor must be the remote's")
         self.system = system
         self.config = config
         self.strategy = strategy
         self.key = key
         self.session_id = session_id
-        LN = config.timing.steps_per_period
-        self.channel = BlackChannel(key, MEASUREMENT, steps_per_period=LN)
+        LN, live = config.timing.steps_per_period, self._owner_live
+        self.channel = BlackChannel(key, MEASUREMENT, steps_per_period=LN, owner_live=live)
+        fingerprint = Fingerprint.of(system, strategy)
+        self.refusals = Refusals(fingerprint, session_id=session_id, key=key, log=log)
+        self._now = 0.0
         self.period = config.timing.NT * time_scale
         self.wait = wait_lr * time_scale
         self.plants: dict[PlantKey, PlantState] = {}
@@ -212,6 +210,7 @@ class RemoteSession:
         """The datagrams ``(data, addr)`` read together by ``now`` (session time), in their
         order of arrival: each is admitted in turn, then every admitted measurement is
         answered by one call of the table (a plant's second measurement by a second)."""
+        self._now = now
         self._sweep(now)
         work = [w for data, addr in batch if (w := self._admit(data, addr, now)) is not None]
         while work:
@@ -231,8 +230,15 @@ class RemoteSession:
         """One datagram through the black channel and the plant's books: what to answer."""
         try:
             d = self.channel.accept(data)
-        except Rejected:
+        except Rejected as exc:
+            self.refusals.rejected(exc, data, addr, now, self._known_addr)
             return None
+        if d.fingerprint != self.refusals.digest:
+            self.channel.revoke("mismatch")
+            if (d.plant_id, d.session) not in self.plants:  # else corrupted (no key): drop
+                self.refusals.refuse(d, addr, REFUSE_MISMATCH, now)
+            return None
+        self.refusals.accepted_from(addr)
         if not self._fits(d):
             self.channel.revoke("sensing")
             return None
@@ -248,6 +254,7 @@ class RemoteSession:
             if st is not None:
                 self._forget(key)
             st = PlantState(self._table(d.plant_id).add(d.k), addr, d.k)
+            st.seq = self.refusals.seq_of(*key)
             self.plants[key], self._key_of[d.plant_id] = st, key
             self.counts["sessions"] += 1
         st.addr, st.last_seen = addr, now
@@ -295,9 +302,19 @@ class RemoteSession:
             for p, q, k, u, m, addr in self._outbox
         ]  # fmt: skip
         self._outbox.clear()
-        return out
+        return out + self.refusals.take()
 
     # -- internals -------------------------------------------------------------------------
+    def _owner_live(self, plant_id: int, session: int) -> bool:
+        """Whether ``session`` of ``plant_id`` had a measurement obeyed within
+        :data:`LIVE_PERIODS` NT (the black channel's ``owner_live``)."""
+        st = self.plants.get((plant_id, session))
+        live = max(LIVE_PERIODS * self.period, LIVE_MIN_S)
+        return st is not None and self._now - st.last_seen < live
+
+    def _known_addr(self, addr: Any) -> bool:
+        return any(st.addr == addr for st in self.plants.values())
+
     def _fits(self, d: Datagram) -> bool:
         """Whether a measurement carries what the controllers need: the applied pieces for
         the estimator (output sensing), else the state of the model's order for the
@@ -348,6 +365,7 @@ class RemoteSession:
         for key in [k for k, st in self.plants.items() if now - st.last_seen > EXPIRE_S]:
             self._forget(key)
             self.counts["expired"] += 1
+        self.refusals.sweep(now)
         self._next_sweep = now + SWEEP_S
 
     def stats(self) -> dict[str, Any]:
@@ -377,13 +395,6 @@ class RemoteSession:
             "packets": {k: c[k] for k in ("recv_lr", "sent_rl", "stale_lr", "timeouts")},
             "sessions": c["sessions"],
             "replaced": c["replaced"],
-            "plants": {
-                f"{pid}:{sess}": {
-                    "recv_lr": st.recv_lr,
-                    "sent_rl": st.sent_rl,
-                    "timeouts": st.timeouts,
-                    "stale_lr": st.stale,
-                }
-                for (pid, sess), st in self.plants.items()
-            },
+            **self.refusals.stats(),
+            "plants": {f"{pid}:{sess}": st.counters() for (pid, sess), st in self.plants.items()},
         }

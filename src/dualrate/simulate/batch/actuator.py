@@ -117,8 +117,11 @@ class BatchActuator:
         self.has_cur = valid.copy()
         act = pd_action(self.pd_K, self.pd_d, est, self.u_prev)  # PD.slot(0, ...)
         self.value = np.where(valid, act, self.value)
+        # Actuator._waits_for_packet: packets without estimates, the previous one arrived
+        waits = ~valid & (self.stored_u.shape[1] == 1) & (self.stored_k == k - 1)
         np.copyto(self.source, PREDICTED, where=valid)
-        self._fallback(~valid, now)
+        np.copyto(self.source, HELD, where=waits)
+        self._fallback(~valid & ~waits, now)
 
     def on_tick(self, j: int, now: float) -> None:
         """Mirrors :meth:`dualrate.nodes.Actuator.on_tick` (``j >= 1``)."""
@@ -127,10 +130,7 @@ class BatchActuator:
         self.value = np.where(hc, act, self.value)
         src = np.where(self.arrived, ACTUAL, PREDICTED)
         np.copyto(self.source, src, where=hc)
-        if self.kind == "dd":
-            self._fallback(~hc & (self.source != HELD), now)
-        else:
-            self._fallback(~hc, now)
+        self._fallback(~hc & (self.source != HELD), now)  # held: DD, or nominal waiting
 
     def on_packet(self, mask: BoolArray, pkt: FloatArray, n: IntArray, now0: float) -> None:
         """Mirrors :meth:`dualrate.nodes.Actuator.on_packet` for the runs of ``mask``: the
