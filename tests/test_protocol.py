@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 
 from dualrate.runtime import protocol as P
 from dualrate.runtime.blackchannel import BlackChannel, Rejected, ReplayWindow, new_session
+from dualrate.runtime.tags import TAG_SIZE, tag
 
 KEY = bytes(range(32))
 finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
@@ -218,9 +219,9 @@ def test_the_direction_byte_is_checked_after_the_tag() -> None:
     raw[3] = 4  # the direction byte
     with pytest.raises(P.ProtocolError, match="tag"):
         P.decode(bytes(raw), KEY)
-    msg = bytes(raw[: -P.TAG_SIZE])
+    msg = bytes(raw[: -TAG_SIZE])
     with pytest.raises(P.ProtocolError, match="direction"):
-        P.decode(msg + P.tag(KEY, msg), KEY)
+        P.decode(msg + tag(KEY, msg), KEY)
 
 
 def test_wrong_key_and_insecure_mixing() -> None:
@@ -269,7 +270,7 @@ def test_more_pieces_than_the_limit_are_refused_as_length() -> None:
     n = P.MAX_PIECES + 1
     raw[COUNT] = n
     body = b"".join(struct.pack("!Hd", i, 0.0) for i in range(n))
-    raw = raw[:PIECE] + body + bytes(P.TAG_SIZE)
+    raw = raw[:PIECE] + body + bytes(TAG_SIZE)
     with pytest.raises(P.ProtocolError, match="length"):
         P.decode(bytes(raw), None)
 

@@ -15,6 +15,7 @@ from dualrate.runtime import protocol as P
 from dualrate.runtime.fingerprint import Fingerprint
 from dualrate.runtime.impairment import Impairer, Impairment
 from dualrate.runtime.remote_session import RemoteSession
+from dualrate.runtime.tags import TAG_SIZE
 from dualrate.scenarios import load_scenario
 from dualrate.strategies import get
 from inmemory import KEY, Link, local_session, remote_session
@@ -169,7 +170,7 @@ def test_a_refused_session_gets_a_bounded_number_of_answers() -> None:
         out += remote.datagrams_to_send(6.0)
     assert remote.channel.stats.rejected == {"old-session": 10}
     assert len(out) == ANSWERS and {a for _, a in out} == {("10.0.0.9", 1)}
-    assert all(len(d) == P.HEADER_SIZE + 14 + P.TAG_SIZE for d, _ in out)  # no fields
+    assert all(len(d) == P.HEADER_SIZE + 14 + TAG_SIZE for d, _ in out)  # no fields
     assert link2.run().stats["refusal"] is None
 
 

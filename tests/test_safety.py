@@ -20,6 +20,7 @@ from dualrate.runtime.blackchannel import BlackChannel, Rejected
 from dualrate.runtime.impairment import Impairer, link_impairments
 from dualrate.runtime.local_session import LocalSession
 from dualrate.runtime.records import LoopFigures, local_stats
+from dualrate.runtime.tags import TAG_SIZE
 from dualrate.scenarios import load_scenario
 from inmemory import KEY, Link, local_session, remote_session
 from rt import CORRUPTION, expected_refusals, refusals
@@ -62,7 +63,7 @@ def test_masquerade_without_the_key_is_refused() -> None:
     """A sender with another key (or a forged tag) cannot pass as the remote."""
     g = channel()
     assert refused(g, P.encode(ctrl(0), os.urandom(32))) == "tag"
-    forged = P.encode(ctrl(1), KEY)[: -P.TAG_SIZE] + os.urandom(P.TAG_SIZE)
+    forged = P.encode(ctrl(1), KEY)[: -TAG_SIZE] + os.urandom(TAG_SIZE)
     assert refused(g, forged) == "tag"
     assert g.stats.rejected == {"tag": 2}
 

@@ -28,6 +28,7 @@ from dualrate.cli import main
 from dualrate.runtime import protocol as P
 from dualrate.runtime.experiment import rt_priority_available
 from dualrate.runtime.keys import write_key
+from dualrate.runtime.tags import TAG_SIZE
 from dualrate.scenarios import load_scenario
 
 SCALE = rt.SCALE
@@ -148,7 +149,7 @@ def junk_pool(n: int, plant_id: int, rng: Any) -> list[bytes]:
                 u_pi=(1.0, 1.0, 1.0, 1.0),
                 measured=True,
             )
-            out.append(P.encode(d, KEY_JUNK)[: -P.TAG_SIZE] + os.urandom(P.TAG_SIZE))
+            out.append(P.encode(d, KEY_JUNK)[: -TAG_SIZE] + os.urandom(TAG_SIZE))
     return out
 
 

@@ -51,9 +51,9 @@ import hmac
 import math
 import struct
 from dataclasses import dataclass
-from hashlib import sha256
 from itertools import pairwise
-from typing import Any
+
+from dualrate.runtime.tags import TAG_SIZE, tag
 
 MAGIC = b"DR"
 VERSION = 3
@@ -77,7 +77,6 @@ MAX_FIELDS = 64
 """Bytes of fingerprint fields a refusal may carry."""
 FLAG_MEASURED = 0x1
 FLAG_INSECURE = 0x2
-TAG_SIZE = 16
 KEY_SIZE = 32
 MAX_STATES = 16
 MAX_ACTIONS = 64
@@ -93,15 +92,8 @@ _REFUSAL = struct.Struct("!BQIB")
 _PIECE = struct.Struct("!Hd")
 _CTRL = struct.Struct("!B")
 HEADER_SIZE = _HEADER.size
-MAX_SIZE = (
-    HEADER_SIZE
-    + max(
-        _MEAS.size + 8 * MAX_STATES + _PIECE.size * MAX_PIECES,
-        _CTRL.size + 8 * MAX_ACTIONS,
-        _REFUSAL.size + MAX_FIELDS,
-    )
-    + TAG_SIZE
-)
+_PAYLOADS = (_MEAS.size + 8 * MAX_STATES + _PIECE.size * MAX_PIECES, _CTRL.size + 8 * MAX_ACTIONS)
+MAX_SIZE = HEADER_SIZE + max(*_PAYLOADS, _REFUSAL.size + MAX_FIELDS) + TAG_SIZE
 
 
 class ProtocolError(ValueError):
@@ -246,32 +238,6 @@ class Datagram:
     ) -> Datagram:
         """A refusal of the measurement of period ``k`` (``session``: the remote's)."""
         return cls(REFUSAL, plant_id, session, seq, k, sent_at, refusal=refusal)
-
-
-_PADS: dict[bytes, tuple[Any, Any]] = {}
-"""Per key, SHA-256 states after the HMAC's inner and outer padded keys (RFC 2104)."""
-
-
-def tag(key: bytes, data: bytes) -> bytes:
-    """HMAC-SHA256 of ``data`` truncated to :data:`TAG_SIZE` bytes.
-
-    The hash states of the padded key are kept per key, so that each tag costs the two
-    hashes of the message only (the value is ``hmac.digest(key, data, sha256)``'s).
-
-    >>> tag(bytes(32), b"x") == hmac.digest(bytes(32), b"x", sha256)[:TAG_SIZE]
-    True
-    """
-    pads = _PADS.get(key)
-    if pads is None:
-        k = key if len(key) <= 64 else sha256(key).digest()
-        k = k.ljust(64, b"\0")
-        pads = sha256(bytes(b ^ 0x36 for b in k)), sha256(bytes(b ^ 0x5C for b in k))
-        if len(_PADS) < 64:
-            _PADS[key] = pads
-    inner, outer = pads[0].copy(), pads[1].copy()
-    inner.update(data)
-    outer.update(inner.digest())
-    return outer.digest()[:TAG_SIZE]
 
 
 def encode(d: Datagram, key: bytes | None) -> bytes:

@@ -60,6 +60,7 @@ from typing import Any
 from dualrate.runtime import protocol as P
 from dualrate.runtime.blackchannel import Rejected
 from dualrate.runtime.fingerprint import Fingerprint
+from dualrate.runtime.tags import TAG_SIZE
 
 AUTH_REASONS = frozenset({"tag", "insecure", "secure"})
 """The decoder's refusals that mean the datagram failed authentication."""
@@ -79,7 +80,7 @@ EXPIRE_S = 30.0
 KEPT = 16
 """Digests of its last measurements a local keeps, to recognise a notice for one of them."""
 
-_NOTICE_SIZE = P.HEADER_SIZE + 14 + 16 + P.TAG_SIZE  # a REFUSE_AUTH datagram
+_NOTICE_SIZE = P.HEADER_SIZE + 14 + 16 + TAG_SIZE  # a REFUSE_AUTH datagram
 
 
 @dataclass
