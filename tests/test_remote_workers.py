@@ -14,6 +14,9 @@ from pathlib import Path
 
 import rt
 from dualrate.runtime import protocol as P
+from dualrate.runtime.fingerprint import Fingerprint
+from dualrate.scenarios import load_scenario
+from dualrate.strategies import get
 
 PLANTS = 16
 PERIODS = 5
@@ -62,6 +65,7 @@ def _remote(tmp_path: Path) -> tuple[rt.subprocess.Popen[str], tuple[str, int]]:
 @rt.realtime
 def test_two_workers_serve_plants_of_many_source_ports(tmp_path: Path) -> None:
     p, addr = _remote(tmp_path)
+    fingerprint = Fingerprint.of(load_scenario("paper").system(), get("di-p")).digest
     socks = []
     try:
         for pid in range(1, PLANTS + 1):
@@ -71,7 +75,7 @@ def test_two_workers_serve_plants_of_many_source_ports(tmp_path: Path) -> None:
             for k in range(PERIODS):
                 d = P.Datagram.measurement(
                     plant_id=pid, session=100 + pid, seq=k, k=k, sent_at=0.0, y=0.0,
-                    x=(0.0, 0.0), u_last=0.0,
+                    x=(0.0, 0.0), u_last=0.0, fingerprint=fingerprint,
                 )  # fmt: skip
                 s.send(P.encode(d, None))
         answers = [0] * PLANTS
