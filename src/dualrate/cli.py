@@ -5,7 +5,8 @@ Each sub-command lives in its own module of :mod:`dualrate.commands` with two fu
 returns the exit code. Modules whose name starts with ``_`` are helpers, not commands
 (``commands/_options.py``: the options and checks the commands share). A bad input raises
 :class:`~dualrate.errors.InputError` (or ``ValueError``), which becomes one line on stderr
-and exit code 2, with no traceback.
+and exit code 2, with no traceback; so does an ``OSError`` that names a file (a write that
+failed: disk full, a folder that went away), see :mod:`dualrate.outputs`.
 """
 
 from __future__ import annotations
@@ -110,6 +111,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
         return 0
+    except OSError as exc:
+        if exc.filename is None:
+            raise
+        # A write (or read) that failed at its time: one line naming the path.
+        print(f"dualrate {args.command}: error: {exc.filename}: {exc.strerror}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"dualrate {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -100,9 +100,7 @@ def run(args: argparse.Namespace) -> int:
 def _j1(sc: Scenario, args: argparse.Namespace, losses: Any) -> dict[str, dict[str, float]]:
     from dualrate.fit.expected import expected_j1
 
-    est = expected_j1(
-        sc, args.seeds, duration=args.duration, progress=True, losses=losses
-    )
+    est = expected_j1(sc, args.seeds, duration=args.duration, progress=True, losses=losses)
     return {k: {"median": v.median, "p5": v.p5, "p95": v.p95} for k, v in est.items()}
 
 

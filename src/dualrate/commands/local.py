@@ -3,21 +3,18 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
+import signal
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from dualrate.errors import InputError
+from dualrate.outputs import check_files
 from dualrate.runtime.dashboard.options import add_dashboard_arguments
 from dualrate.runtime.keys import add_key_arguments, key_from_args
 from dualrate.strategies import STRATEGIES, get
-
-if TYPE_CHECKING:  # the runtime is imported by run(), so that --help stays fast
-    from dualrate.runtime.records import LocalReport
-    from dualrate.scenarios import Scenario
 
 
 def register(sub: Any) -> None:
@@ -33,12 +30,15 @@ def register(sub: Any) -> None:
     add_key_arguments(p)
     p.add_argument("--duration", type=float, required=True, help="scenario seconds")
     p.add_argument("--time-scale", type=float, default=1.0, help="wall s per scenario s")
-    p.add_argument("--log", required=True, help="CSV, one row per sensor period")
+    p.add_argument(
+        "--log", required=True, help="CSV, one row per sensor period (written as the run goes)"
+    )
     p.add_argument(
         "--stats",
         required=True,
         help="JSON statistics: received, accepted, rejected by reason, applied by source, ... "
-        "(written on every exit, SIGTERM included)",
+        '(rewritten every second while the run goes, with "complete": false and a "reason" '
+        "until the run ends as planned)",
     )
     p.add_argument(
         "--trace",
@@ -71,34 +71,17 @@ def trace_path(log: str) -> Path:
     return p.with_name(p.stem + ".trace.csv")
 
 
-def write_fine_log(path: str | Path, sc: Scenario, report: LocalReport, duration: float) -> None:
-    """``t,r,y,u`` at every basic period, rebuilt exactly from the plant's actuation events."""
-    import numpy as np
-
-    from dualrate.runtime.plant_io import trajectory
-
-    tm = sc.config.timing
-    n = min(tm.steps(duration), len(report.records) * tm.steps_per_period)
-    t = np.arange(n, dtype=np.float64) * tm.t
-    y, u = trajectory(sc.plant(), report.events, t)
-    r = np.array([sc.reference(float(v)) for v in t])
-    with open(path, "w") as f:
-        f.write("t,r,y,u\n")
-        for row in zip(t, r, y, u, strict=True):
-            f.write(",".join(f"{v:.9g}" for v in row) + "\n")
-
-
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from dualrate.runtime.blackchannel import new_session
     from dualrate.runtime.clock import ScaledClock
     from dualrate.runtime.dashboard.options import start_dashboard
+    from dualrate.runtime.journal import LocalJournal
     from dualrate.runtime.local import LocalNode, stderr_line
     from dualrate.runtime.local_session import LocalSession
     from dualrate.runtime.netaddr import connect_udp, parse_addr
     from dualrate.runtime.plant_io import SimulatedPlant
     from dualrate.runtime.realtime import enter_realtime
+    from dualrate.runtime.records import local_stats
     from dualrate.runtime.signals import StopFlag
     from dualrate.scenarios import load_scenario
 
@@ -114,12 +97,15 @@ def run(args: argparse.Namespace) -> int:
     addr = parse_addr(args.remote, "--remote")
     if addr[1] == 0:
         raise InputError("--remote", "address", "port 0 is not a remote")
-    for opt in (args.log, args.stats):
-        parent = Path(opt).parent
-        if not parent.is_dir():
-            raise InputError(opt, "file", f"folder {str(parent)!r} does not exist")
     if not 0 <= args.rt_priority <= 99:
         raise InputError("--rt-priority", "priority", "must be in 0..99")
+    trace = args.trace or trace_path(args.log)
+    check_files(
+        (args.log, "--log"),
+        (args.stats, "--stats"),
+        (trace, "--trace"),
+        (args.fine_log, "--fine-log"),
+    )
     sock = connect_udp(addr, "--remote")
     stop = StopFlag().install()
     if key is None:
@@ -138,22 +124,41 @@ def run(args: argparse.Namespace) -> int:
     )
     dash = start_dashboard(args, session, scenario=sc.name)
     clock = ScaledClock(args.time_scale, time.monotonic() + 0.02)
-    node = LocalNode(session, plant, sock, clock, observer=None if dash is None else dash.feed)
     sched = enter_realtime(args.rt_priority)
+    node = LocalNode(session, plant, sock, clock, observer=None if dash is None else dash.feed)
+    figures = node.figures
+    journal = LocalJournal(
+        args.log,
+        trace,
+        args.stats,
+        lambda: dict(
+            local_stats(session, figures),
+            remote=f"{addr[0]}:{addr[1]}",
+            scenario=sc.name,
+            scheduler=sched,
+        ),
+        session.records,
+        plant.events,
+        fine=args.fine_log,
+        plant=sc.plant(),
+        reference=sc.reference,
+        timing=sc.config.timing,
+        steps=sc.config.timing.steps(args.duration),
+    )
+    node.idle = journal.idle
+    reason = "error"
     try:
         node.run(stop)
+        if stop.signum is not None:
+            reason = f"interrupted ({signal.Signals(stop.signum).name})"
+        elif len(session.records) == session.periods:
+            reason = "finished"
     finally:
         sock.close()
-        report = node.report()
-        stats = dict(report.stats, remote=f"{addr[0]}:{addr[1]}", scenario=sc.name, scheduler=sched)
-        Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n")
+        journal.close(complete=reason == "finished", reason=reason)
         if dash is not None:
             dash.stop(args.dashboard_hold, stop)
-    report.write_log(args.log)
-    unknown = np.array([r.lr_lost is None for r in report.records], dtype=bool)
-    report.realisation().write_csv(args.trace or trace_path(args.log), unknown_lr=unknown)
-    if args.fine_log:
-        write_fine_log(args.fine_log, sc, report, args.duration)
+    report = node.report()
     if not report.stats["remote_answered"] and report.records:
         refused = report.stats["rejected"]
         why = (

@@ -30,9 +30,7 @@ def register(sub: Any) -> None:
         default=2500,
         help="runs simulated together, one task of a worker (default 2500)",
     )
-    p.add_argument(
-        "--workers", type=int, default=None, help="local processes (default: all cores)"
-    )
+    p.add_argument("--workers", type=int, default=None, help="local processes (default: all cores)")
     p.add_argument(
         "--dask",
         default=None,

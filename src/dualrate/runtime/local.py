@@ -51,6 +51,11 @@ class LocalNode:
         Called with the node once per sensor period, after the period's measurement went
         out, and once at the end (the dashboard's
         :class:`~dualrate.runtime.dashboard.state.Feed`); it must not block.
+    idle : callable or None
+        Called as ``idle(rem, awaiting)`` while the loop waits, ``rem`` wall s before its
+        next deadline, ``awaiting`` while the period's control packet has not come; returns
+        whether it did some work (then it is called again). The
+        :class:`~dualrate.runtime.journal.LocalJournal` writes the outputs there.
     """
 
     def __init__(
@@ -63,6 +68,7 @@ class LocalNode:
         lead: float = 0.01,
         spin: float = 0.0003,
         observer: Callable[[LocalNode], None] | None = None,
+        idle: Callable[[float, bool], bool] | None = None,
     ) -> None:
         self.session = session
         self.plant = plant
@@ -71,6 +77,8 @@ class LocalNode:
         self.lead = lead
         self.spin = spin
         self.observer = observer
+        self.idle = idle
+        self._recv_at_begin = 0  # session.recv_rl at the period's start
         self.figures = LoopFigures(time_scale=clock.scale, pid=os.getpid())
 
     def _write(self, a: Action | None, now: float) -> None:
@@ -111,6 +119,9 @@ class LocalNode:
             rem = deadline - mono()
             if rem <= 0:
                 return deadline
+            awaiting = self.session.recv_rl == self._recv_at_begin
+            if self.idle is not None and self.idle(rem, awaiting):
+                continue
             # Sleep until shortly before the deadline, then poll: a timer wakes late by
             # the kernel's slack and the scheduler's latency, a poll does not.
             ready, _, _ = select.select([self.sock], [], [], max(0.0, rem - self.spin))
@@ -139,6 +150,7 @@ class LocalNode:
                     # the action applied from `now`, and the actuation is not delayed.
                     session.measure(*self.plant.read(now))
                     self._send()
+                    self._recv_at_begin = session.recv_rl
                     if self.observer is not None:
                         self.observer(self)
         finally:

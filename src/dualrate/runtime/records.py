@@ -14,7 +14,6 @@ Examples
 
 from __future__ import annotations
 
-import csv
 import math
 from collections import Counter
 from dataclasses import dataclass, field
@@ -108,25 +107,23 @@ class LocalReport:
         )
 
     def write_log(self, path: str | Path) -> None:
-        """One row per sensor period: ``k,t,r,y,source,tau,lr_lost,rl_lost``."""
-        with open(path, "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(LOG_COLUMNS)
-            for r in self.records:
-                lr = "" if r.lr_lost is None else int(r.lr_lost)
-                tau = "" if math.isnan(r.tau) else f"{r.tau:.6f}"
-                w.writerow(
-                    [
-                        r.k,
-                        f"{r.t:.6f}",
-                        f"{r.r:.9g}",
-                        f"{r.y:.9g}",
-                        r.source,
-                        tau,
-                        lr,
-                        int(r.rl_lost),
-                    ]
-                )
+        """One row per sensor period: ``k,t,r,y,source,tau,lr_lost,rl_lost`` (:func:`log_row`)."""
+        with open(path, "w", newline="", encoding="utf-8") as f:
+            f.write(",".join(LOG_COLUMNS) + "\n")
+            f.writelines(log_row(r) for r in self.records)
+
+
+def log_row(r: PeriodRecord) -> str:
+    """One line of the per-period log (:data:`LOG_COLUMNS`; LF, as the library's other CSVs).
+
+    >>> log_row(PeriodRecord(k=0, t=0.0, r=0.05, y=0.001, source="actual", tau=0.012,
+    ...                      lr_lost=False, rl_lost=False))
+    '0,0.000000,0.05,0.001,actual,0.012000,0,0\\n'
+    """
+    lr = "" if r.lr_lost is None else str(int(r.lr_lost))
+    tau = "" if math.isnan(r.tau) else f"{r.tau:.6f}"
+    cells = (str(r.k), f"{r.t:.6f}", f"{r.r:.9g}", f"{r.y:.9g}", r.source, tau, lr)
+    return ",".join((*cells, str(int(r.rl_lost)))) + "\n"
 
 
 def longest_missing_run(records: list[PeriodRecord]) -> int:

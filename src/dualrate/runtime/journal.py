@@ -1,0 +1,268 @@
+"""The local side's outputs written as the run goes, so that a crash leaves them whole.
+
+:class:`LocalJournal` reads the periods the session closed so far and, in the socket
+adapter's waits (:meth:`LocalJournal.idle`), writes for each one a complete row of the log
+(``k,t,r,y,source,tau,lr_lost,rl_lost``), of the trace (``k,lr_lost,rl_lost,tau``) and of
+the fine log (``t,r,y,u`` at the basic period, from the simulated plant's actuation events
+of that period: :class:`FineLog`). Every file is flushed after each period and fsynced every
+``sync_every`` wall seconds; the stats JSON is rewritten atomically at the same interval
+with ``"complete": false, "reason": "running"``. After a SIGKILL the files hold every period
+but the last one or two (the current one, whose rows are written once it closed, and the one
+before while its successor's control packet is awaited) and parse.
+
+A period's row is final when the period closes: the actuator takes a control packet of
+period k only during period k (an older one is refused as late), so the record's ``tau``,
+``rl_lost`` and ``lr_lost`` (which the control packet reports) cannot change afterwards;
+``lr_lost`` is empty when the control packet was lost too, as at the end of a run.
+
+Examples
+--------
+>>> import io
+>>> from dualrate.runtime.records import PeriodRecord
+>>> r = PeriodRecord(k=0, t=0.0, r=0.05, y=0.001, source="actual", tau=0.012,
+...                  lr_lost=False, rl_lost=False)
+>>> trace_row(r)
+'0,0,0,0.012000\\n'
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import queue
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from dualrate.config import Timing
+from dualrate.network.realisation import TRACE_COLUMNS
+from dualrate.outputs import write_atomic
+from dualrate.plant import Plant
+from dualrate.runtime.plant_io import SimulatedPlant
+from dualrate.runtime.records import LOG_COLUMNS, PeriodRecord, log_row
+
+FINE_COLUMNS = ("t", "r", "y", "u")
+
+
+def trace_row(r: PeriodRecord) -> str:
+    """One line of the trace (``k,lr_lost,rl_lost,tau``; an unknown ``lr_lost`` is empty),
+    as :meth:`Realisation.write_csv <dualrate.network.realisation.Realisation.write_csv>`
+    writes it."""
+    lr = "" if r.lr_lost is None else str(int(r.lr_lost))
+    tau = "" if r.rl_lost or math.isnan(r.tau) else f"{r.tau:.6f}"
+    return f"{r.k},{lr},{int(r.rl_lost)},{tau}\n"
+
+
+class FineLog:
+    """``t,r,y,u`` at every basic period, one sensor period at a time.
+
+    The same exact integration as :func:`~dualrate.runtime.plant_io.trajectory` (a plant at
+    rest driven by the actuation events, read on the grid ``i t``), kept from one period to
+    the next: the rows are the numbers ``trajectory`` gives for the whole run.
+
+    Parameters
+    ----------
+    f : text file
+        Where the rows go (the header is written here).
+    plant : Plant
+        The scenario's plant (the simulated plant's model).
+    reference : callable
+        ``r(t)``, logged beside ``y``.
+    timing : Timing
+        The grid: ``t`` and the basic periods of a sensor period.
+    steps : int
+        Basic periods of the whole run (``timing.steps(duration)``); the last period's rows
+        stop there.
+    """
+
+    def __init__(
+        self,
+        f: IO[str],
+        plant: Plant,
+        reference: Callable[[float], float],
+        timing: Timing,
+        steps: int,
+    ) -> None:
+        self.f = f
+        self._sim = SimulatedPlant(plant)
+        self._reference = reference
+        self._timing = timing
+        self._steps = steps
+        self._e = 0  # next event to apply
+        f.write(",".join(FINE_COLUMNS) + "\n")
+
+    def period(self, k: int, events: Sequence[tuple[float, float]]) -> None:
+        """Write the rows of sensor period ``k`` (every event up to its end is in ``events``)."""
+        spp, sim, e = self._timing.steps_per_period, self._sim, self._e
+        lines = []
+        for t in np.arange(k * spp, min((k + 1) * spp, self._steps), dtype=np.float64):
+            t = t * self._timing.t
+            while e < len(events) and events[e][0] <= t:
+                sim.write(events[e][1], events[e][0])
+                e += 1
+            y = sim.read(float(t))[0]
+            r = float(self._reference(float(t)))
+            lines.append(",".join(f"{v:.9g}" for v in (t, r, y, sim.u)) + "\n")
+        self._e = e
+        self.f.write("".join(lines))
+
+
+class LocalJournal:
+    """The log, trace, fine log and stats of a local run, written as it goes.
+
+    The socket adapter calls :meth:`idle` while it waits for its next deadline; the journal
+    writes a closed period there (log, trace and fine rows; flushed) when the wait is long
+    enough and no control packet is awaited, so that the writing never delays a packet nor
+    an actuation. A period is written at the latest once the next one closed too (a lost
+    control packet does not hold it back longer). Every ``sync_every`` s a helper thread
+    fsyncs the CSVs and rewrites the stats (the stats are taken in the loop's thread).
+
+    Parameters
+    ----------
+    log, trace : path
+        The per-period log and the network trace (CSV, LF line endings).
+    stats : path
+        The stats JSON, rewritten atomically (:func:`~dualrate.outputs.write_atomic`).
+    stats_of : callable
+        Returns the stats of the run so far (``"complete"`` and ``"reason"`` are added).
+    records : list of PeriodRecord
+        The session's closed periods (:attr:`LocalSession.records
+        <dualrate.runtime.local_session.LocalSession.records>`, read as it grows).
+    events : list of (float, float)
+        The plant's ``(now, u)`` writes (:attr:`SimulatedPlant.events
+        <dualrate.runtime.plant_io.SimulatedPlant.events>`, read as it grows).
+    fine : path or None
+        The fine log; needs ``plant``, ``reference``, ``timing`` and ``steps`` (see
+        :class:`FineLog`).
+    sync_every : float
+        Wall seconds between two fsyncs (and stats writes).
+    margin : float
+        Least wall seconds before the next deadline for the journal to write in the wait.
+    clock : callable
+        Wall clock, s (monotonic).
+    """
+
+    def __init__(
+        self,
+        log: str | Path,
+        trace: str | Path,
+        stats: str | Path,
+        stats_of: Callable[[], dict[str, Any]],
+        records: Sequence[PeriodRecord],
+        events: Sequence[tuple[float, float]] = (),
+        *,
+        fine: str | Path | None = None,
+        plant: Plant | None = None,
+        reference: Callable[[float], float] | None = None,
+        timing: Timing | None = None,
+        steps: int = 0,
+        sync_every: float = 1.0,
+        margin: float = 0.005,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.stats_path = stats
+        self._stats_of = stats_of
+        self._records, self._events = records, events
+        self._sync_every, self._margin, self._clock = sync_every, margin, clock
+        self._files: list[IO[str]] = []
+        self._log = self._open(log, LOG_COLUMNS)
+        self._trace = self._open(trace, TRACE_COLUMNS)
+        self._fine: FineLog | None = None
+        if fine is not None:
+            if plant is None or reference is None or timing is None:
+                raise ValueError("fine: needs plant, reference and timing")
+            self._fine = FineLog(self._open(fine, None), plant, reference, timing, steps)
+        self._written = 0
+        self._longest = 0.0  # wall s of the longest period written so far
+        self._synced = clock()
+        self._closed = False
+        self._jobs: queue.Queue[str | None] = queue.Queue(maxsize=1)
+        self._error: OSError | None = None
+        self.flush()
+        self._thread = threading.Thread(target=self._sync_loop, name="journal", daemon=True)
+        self._thread.start()
+
+    def _open(self, path: str | Path, header: Sequence[str] | None) -> IO[str]:
+        f = open(path, "w", newline="", encoding="utf-8")
+        self._files.append(f)
+        if header is not None:
+            f.write(",".join(header) + "\n")
+        return f
+
+    @property
+    def pending(self) -> int:
+        """Closed periods not written yet."""
+        return len(self._records) - self._written
+
+    def write_next(self) -> None:
+        """Write the next closed period (its log, trace and fine rows) and flush."""
+        r = self._records[self._written]
+        self._log.write(log_row(r))
+        self._trace.write(trace_row(r))
+        if self._fine is not None:
+            self._fine.period(r.k, self._events)
+        self._written += 1
+        self.flush()
+
+    def idle(self, rem: float, awaiting: bool) -> bool:
+        """Work for a wait of ``rem`` wall s before the next deadline (``awaiting``: the
+        current period's control packet has not come yet). Returns whether it did some."""
+        if self._error is not None:
+            raise self._error
+        if rem < max(self._margin, 4 * self._longest):
+            return False
+        t0 = self._clock()
+        if self.pending > (1 if awaiting else 0):
+            self.write_next()
+        elif not awaiting and t0 - self._synced >= self._sync_every:
+            self._synced = t0
+            try:
+                self._jobs.put_nowait(self._stats_text("running", complete=False))
+            except queue.Full:  # the last sync is still being written
+                pass
+        else:
+            return False
+        self._longest = max(self._longest, self._clock() - t0)
+        return True
+
+    def flush(self) -> None:
+        for f in self._files:
+            f.flush()
+
+    def _stats_text(self, reason: str, *, complete: bool) -> str:
+        return json.dumps(dict(self._stats_of(), complete=complete, reason=reason), indent=2) + "\n"
+
+    def _sync(self, text: str) -> None:
+        for f in self._files:
+            os.fsync(f.fileno())
+        write_atomic(self.stats_path, text)
+
+    def _sync_loop(self) -> None:
+        while (text := self._jobs.get()) is not None:
+            try:
+                self._sync(text)
+            except OSError as exc:
+                self._error = exc
+                return
+
+    def close(self, *, complete: bool, reason: str) -> None:
+        """Write what is left, fsync, close the files and write the final stats."""
+        if self._closed:
+            return
+        self._closed = True
+        self._jobs.put(None)
+        self._thread.join()
+        try:
+            while self.pending > 0:
+                self.write_next()
+            self._sync(self._stats_text(reason, complete=complete))
+        finally:
+            for f in self._files:
+                f.close()
+        if self._error is not None:
+            raise self._error

@@ -1,0 +1,192 @@
+"""Crash-safe outputs of the local side: written as the run goes, whole after a SIGKILL.
+
+The journal's files are compared with what the local wrote at its end before the journal
+(the log through the csv module, the trace through ``Realisation.write_csv``, the fine log
+rebuilt from the plant's events by ``trajectory``); the processes are killed mid-run.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import rt
+from dualrate.runtime.impairment import Impairer, link_impairments
+from dualrate.runtime.journal import LocalJournal
+from dualrate.runtime.plant_io import trajectory
+from dualrate.runtime.records import LOG_COLUMNS, LocalReport
+from dualrate.scenarios import Scenario, load_scenario
+from inmemory import Link, local_session, remote_session
+
+# -- the files at a normal end: the same bytes as the writers at the end gave ----------------
+
+
+def old_log(path: Path, report: LocalReport) -> None:
+    """The log as ``LocalReport.write_log`` wrote it at the end (csv module; LF now)."""
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(LOG_COLUMNS)
+        for r in report.records:
+            lr = "" if r.lr_lost is None else int(r.lr_lost)
+            tau = "" if math.isnan(r.tau) else f"{r.tau:.6f}"
+            cells = [r.k, f"{r.t:.6f}", f"{r.r:.9g}", f"{r.y:.9g}", r.source, tau, lr]
+            w.writerow([*cells, int(r.rl_lost)])
+
+
+def old_fine_log(path: Path, sc: Scenario, report: LocalReport, duration: float) -> None:
+    """The fine log as ``commands/local.py`` rebuilt it at the end from the plant's events."""
+    tm = sc.config.timing
+    n = min(tm.steps(duration), len(report.records) * tm.steps_per_period)
+    t = np.arange(n, dtype=np.float64) * tm.t
+    y, u = trajectory(sc.plant(), report.events, t)
+    r = np.array([sc.reference(float(v)) for v in t])
+    with open(path, "w") as f:
+        f.write("t,r,y,u\n")
+        for row in zip(t, r, y, u, strict=True):
+            f.write(",".join(f"{v:.9g}" for v in row) + "\n")
+
+
+@pytest.mark.parametrize("strategy", ["di-p", "dd-p"])
+def test_the_journal_writes_the_bytes_the_writers_at_the_end_wrote(
+    tmp_path: Path, strategy: str
+) -> None:
+    sc = load_scenario("experiment")
+    duration = 6.05  # ends inside a period: the last period's fine rows stop at the duration
+    local, plant = local_session(sc, strategy, duration=duration)
+    imps = link_impairments(sc)
+    link = Link(
+        local,
+        remote_session(sc, strategy),
+        plant,
+        lr=Impairer(imps["lr"], "lr", 7),
+        rl=Impairer(imps["rl"], "rl", 7),
+    )
+    journal = LocalJournal(
+        tmp_path / "log.csv",
+        tmp_path / "trace.csv",
+        tmp_path / "stats.json",
+        lambda: {"periods": len(local.records)},
+        local.records,
+        plant.events,
+        fine=tmp_path / "fine.csv",
+        plant=sc.plant(),
+        reference=sc.reference,
+        timing=sc.config.timing,
+        steps=sc.config.timing.steps(duration),
+    )
+    NT = sc.config.timing.NT
+    for k in range(1, local.periods + 1):  # the adapter's waits: one period at a time
+        link.run(until=k * NT - 1e-6)
+        while journal.idle(1.0, False):
+            pass
+    report = link.run()
+    journal.close(complete=True, reason="finished")
+    assert report.realisation().rl_lost.any(), "the seed should lose control packets"
+    old_log(tmp_path / "old-log.csv", report)
+    unknown = np.array([r.lr_lost is None for r in report.records], dtype=bool)
+    report.realisation().write_csv(tmp_path / "old-trace.csv", unknown_lr=unknown)
+    old_fine_log(tmp_path / "old-fine.csv", sc, report, duration)
+    for name in ("log", "trace", "fine"):
+        new, old = tmp_path / f"{name}.csv", tmp_path / f"old-{name}.csv"
+        assert new.read_bytes() == old.read_bytes(), name
+    stats = json.loads((tmp_path / "stats.json").read_text())
+    assert stats == {"periods": local.periods, "complete": True, "reason": "finished"}
+
+
+def test_the_journal_holds_a_period_back_only_while_its_successors_packet_is_awaited(
+    tmp_path: Path,
+) -> None:
+    sc = load_scenario("experiment")
+    local, plant = local_session(sc, duration=2.0)
+    link = Link(local, remote_session(sc), plant)
+    journal = LocalJournal(
+        tmp_path / "log.csv", tmp_path / "t.csv", tmp_path / "s.json", dict, local.records
+    )
+    link.run(until=3 * sc.config.timing.NT + 1e-6)  # periods 0..2 closed, 3 begun
+    assert journal.pending == 3
+    assert journal.idle(1.0, True) and journal.idle(1.0, True)
+    assert not journal.idle(1.0, True)  # period 2 waits for period 3's packet
+    assert not journal.idle(0.001, False)  # too short a wait for a period's rows
+    assert journal.idle(1.0, False) and journal.pending == 0
+    journal.close(complete=False, reason="interrupted (SIGTERM)")
+
+
+# -- the processes, killed ---------------------------------------------------------------------
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def _periods_elapsed(stats: dict[str, object], killed_at: float, NT: float) -> int:
+    start = stats["mono_start"]
+    assert isinstance(start, float)
+    return int((killed_at - start) / (NT * rt.SCALE))
+
+
+@rt.realtime
+def test_a_local_killed_mid_run_leaves_every_period_but_the_last_two(tmp_path: Path) -> None:
+    sc = load_scenario("experiment")
+    NT = sc.config.timing.NT
+    args = [*rt.local_args(tmp_path, "", 60.0), "--fine-log", str(tmp_path / "l.fine.csv")]
+    with rt.remote_thread(None) as (_, _, addr):
+        args[args.index("--remote") + 1] = f"{addr[0]}:{addr[1]}"
+        with rt.Processes() as procs:
+            p = procs.start(args)
+            stats_file = tmp_path / "l.json"
+            rt.wait_for(lambda: stats_file.exists() and len(_rows(tmp_path / "l.csv")) >= 12)
+            p.kill()
+            killed_at = time.monotonic()
+            p.wait(10)
+    stats = json.loads(stats_file.read_text())
+    assert (stats["complete"], stats["reason"]) == (False, "running")
+    log, trace = _rows(tmp_path / "l.csv"), _rows(tmp_path / "l.trace.csv")
+    n = len(log)
+    assert n >= _periods_elapsed(stats, killed_at, NT) - 2
+    assert [int(r["k"]) for r in log] == list(range(n))
+    assert [int(r["k"]) for r in trace] == list(range(n))
+    for row in log:
+        assert None not in row.values() and row["source"] in ("actual", "predicted", "fallback")
+        float(row["t"]), float(row["y"])
+    fine = np.loadtxt(tmp_path / "l.fine.csv", delimiter=",", skiprows=1, ndmin=2)
+    assert fine.shape == (n * sc.config.timing.steps_per_period, 4)
+
+
+@rt.realtime
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_local_stopped_by_a_signal_says_so_in_its_stats(
+    tmp_path: Path, sig: signal.Signals
+) -> None:
+    with rt.remote_thread(None) as (server, _, addr):
+        p = rt.start(rt.local_args(tmp_path, f"{addr[0]}:{addr[1]}", 60.0))
+        try:
+            rt.wait_for(lambda: rt.answered(server, 5))
+            p.send_signal(sig)
+            assert p.wait(20) == 0
+        finally:
+            p.kill()
+            p.wait(5)
+            for f in (p.stdout, p.stderr):
+                if f is not None:
+                    f.close()
+    stats = json.loads((tmp_path / "l.json").read_text())
+    assert (stats["complete"], stats["reason"]) == (False, f"interrupted ({sig.name})")
+    assert len(_rows(tmp_path / "l.csv")) == stats["periods"]
+
+
+@rt.realtime
+def test_a_local_that_ends_as_planned_says_complete(tmp_path: Path) -> None:
+    with rt.remote_thread(None) as (_, _, addr):
+        r = rt.run(rt.local_args(tmp_path, f"{addr[0]}:{addr[1]}", 2.0))
+    assert r.returncode == 0, r.stderr
+    stats = json.loads((tmp_path / "l.json").read_text())
+    assert (stats["complete"], stats["reason"]) == (True, "finished")
+    assert len(_rows(tmp_path / "l.csv")) == stats["periods"] == 10
