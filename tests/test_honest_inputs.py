@@ -104,7 +104,9 @@ def test_input_not_in_utf8_is_one_line_naming_the_file(
 # --- 3. numbers on the command line ---------------------------------------------------------
 
 DESIGN = ["design", "--trace", "t.csv", "--scenario", "paper", "--out", "d.toml"]
-NON_RUNTIME = ("simulate", "montecarlo", "sweep", "reproduce", "fit-network", "design", "demo")
+LOCAL = ["local", "--remote", "127.0.0.1:9", "--insecure", "--log", "l.csv", "--stats", "l.json"]
+REMOTE = ["remote", "--listen", "127.0.0.1:0", "--insecure"]
+RELAY = ["relay", "--listen", "127.0.0.1:0", "--to", "127.0.0.1:9"]
 
 
 def _subparsers() -> dict[str, argparse.ArgumentParser]:
@@ -129,6 +131,21 @@ def _subparsers() -> dict[str, argparse.ArgumentParser]:
         ["sweep", "--grid", "p=0.1", "--seed", "-1"],
         [*DESIGN, "--quantile", "nan"],
         [*DESIGN, "--duration", "inf"],
+        [*LOCAL, "--duration", "inf"],
+        [*LOCAL, "--duration", "5", "--time-scale", "nan"],
+        [*LOCAL, "--duration", "5", "--dashboard-hold", "inf"],
+        [*REMOTE, "--time-scale", "inf"],
+        [*REMOTE, "--wait-lr", "nan"],
+        [*REMOTE, "--max-wall", "inf"],
+        [*RELAY, "--time-scale", "inf"],
+        [*RELAY, "--split", "nan"],
+        [*RELAY, "--duplicate", "nan"],
+        [*RELAY, "--reorder", "inf"],
+        [*RELAY, "--reorder-gap", "inf"],
+        [*RELAY, "--corrupt", "nan"],
+        [*RELAY, "--duration", "inf"],
+        ["experiment", "--duration", "inf"],
+        ["experiment", "--time-scale", "nan"],
     ],
     ids=lambda argv: " ".join(argv[:1] + argv[-2:]),
 )
@@ -140,9 +157,18 @@ def test_a_non_finite_or_negative_value_is_refused_in_one_line(
     assert f"argument {argv[-2]}: " in one_line(err)
 
 
-@pytest.mark.parametrize("command", NON_RUNTIME)
+@pytest.mark.parametrize("ge", ["nan,0.4", "0.1,inf", "0.1,0.4,nan"])
+def test_the_relays_probabilities_refuse_non_finite_values(
+    ge: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, _, err = run(capsys, *RELAY, "--loss-model", "gilbert-elliott", "--ge", ge)
+    assert code == 2
+    assert "--ge: " in one_line(err) and "is not a probability" in err
+
+
+@pytest.mark.parametrize("command", sorted(_subparsers()))
 def test_every_number_option_refuses_non_finite_values(command: str) -> None:
-    """No option of a non-runtime command parses with a bare ``float`` (which takes ``inf``)."""
+    """No option of any command parses with a bare ``float`` (which takes ``inf``)."""
     bare = [a.dest for a in _subparsers()[command]._actions if a.type is float]
     assert bare == []
 

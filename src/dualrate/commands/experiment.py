@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from dualrate.commands import _options as opt
 from dualrate.errors import InputError
 from dualrate.runtime.dashboard.options import add_dashboard_arguments, experiment_dashboard
 from dualrate.strategies import STRATEGIES
@@ -26,8 +27,10 @@ def register(sub: Any) -> None:
     networked = [s.name for s in STRATEGIES.values() if s.networked]
     p.add_argument("--strategy", default="all", choices=[*networked, "all"], help="default all")
     p.add_argument("--scenario", default="experiment", help="built-in name or TOML file")
-    p.add_argument("--duration", type=float, default=20.0, help="scenario seconds (default 20)")
-    p.add_argument("--time-scale", type=float, default=0.5, help="wall s per scenario s")
+    p.add_argument(
+        "--duration", type=opt.finite, default=20.0, help="scenario seconds (default 20)"
+    )
+    p.add_argument("--time-scale", type=opt.finite, default=0.5, help="wall s per scenario s")
     p.add_argument(
         "--seed",
         type=int,

@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from dualrate.commands import _options as opt
 from dualrate.errors import InputError
 from dualrate.outputs import check_files
 from dualrate.runtime.dashboard.options import add_dashboard_arguments
@@ -28,8 +29,8 @@ def register(sub: Any) -> None:
     p.add_argument("--strategy", default="di-p", choices=list(STRATEGIES), help="default di-p")
     p.add_argument("--remote", required=True, help="HOST:PORT of the remote (or of a relay)")
     add_key_arguments(p)
-    p.add_argument("--duration", type=float, required=True, help="scenario seconds")
-    p.add_argument("--time-scale", type=float, default=1.0, help="wall s per scenario s")
+    p.add_argument("--duration", type=opt.finite, required=True, help="scenario seconds")
+    p.add_argument("--time-scale", type=opt.finite, default=1.0, help="wall s per scenario s")
     p.add_argument(
         "--log", required=True, help="CSV, one row per sensor period (written as the run goes)"
     )

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import signal
 import sys
-from pathlib import Path
 from typing import Any, TextIO
 
+from dualrate.commands import _options as opt
 from dualrate.errors import InputError
+from dualrate.outputs import check_files
 
 
 def register(sub: Any) -> None:
@@ -30,14 +30,14 @@ def register(sub: Any) -> None:
     p.add_argument("--seed", type=int, default=None, help="seed (default: the scenario's)")
     p.add_argument(
         "--time-scale",
-        type=float,
+        type=opt.finite,
         default=1.0,
         metavar="F",
         help="wall-clock seconds per scenario second; every hold is multiplied by F (default 1)",
     )
     p.add_argument(
         "--split",
-        type=float,
+        type=opt.finite,
         default=0.5,
         metavar="F",
         help="share of each drawn round trip given to the lr link (default 0.5; 0 or 1 put "
@@ -56,23 +56,30 @@ def register(sub: Any) -> None:
         help="Gilbert-Elliott probabilities as fractions (netem gemodel names; h = 0, k = 1 "
         "by default), capped at the scenario's M",
     )
-    p.add_argument("--duplicate", type=float, default=0.0, metavar="PCT", help="percent")
-    p.add_argument("--reorder", type=float, default=0.0, metavar="PCT", help="percent")
+    p.add_argument("--duplicate", type=opt.finite, default=0.0, metavar="PCT", help="percent")
+    p.add_argument("--reorder", type=opt.finite, default=0.0, metavar="PCT", help="percent")
     p.add_argument(
         "--reorder-gap",
-        type=float,
+        type=opt.finite,
         default=None,
         metavar="S",
         help="hold of a reordered datagram, s of scenario time (default: NT + the link's max)",
     )
-    p.add_argument("--corrupt", type=float, default=0.0, metavar="PCT", help="percent")
+    p.add_argument("--corrupt", type=opt.finite, default=0.0, metavar="PCT", help="percent")
     p.add_argument(
         "--no-impairment", action="store_true", help="pass everything through (nominal run)"
     )
-    p.add_argument("--log", default=None, metavar="FILE", help="JSON line per decision")
-    p.add_argument("--stats", default=None, metavar="FILE", help="counters as JSON at exit")
     p.add_argument(
-        "--duration", type=float, default=None, metavar="S", help="stop after S wall-clock s"
+        "--log", default=None, metavar="FILE", help="JSON line per decision (written as it goes)"
+    )
+    p.add_argument(
+        "--stats",
+        default=None,
+        metavar="FILE",
+        help='counters as JSON, rewritten every second with "complete": false, and at exit',
+    )
+    p.add_argument(
+        "--duration", type=opt.finite, default=None, metavar="S", help="stop after S wall-clock s"
     )
     p.add_argument("--max-flows", type=int, default=64, help="most locals served (default 64)")
     p.set_defaults(func=run)
@@ -103,10 +110,10 @@ def _check_options(args: argparse.Namespace) -> None:
         raise InputError("--time-scale", "F", "must be a positive number")
     if not 0 <= args.split <= 1:
         raise InputError("--split", "F", "must be in [0, 1]")
-    for opt in ("duplicate", "reorder", "corrupt"):
-        v = getattr(args, opt)
+    for name in ("duplicate", "reorder", "corrupt"):
+        v = getattr(args, name)
         if not 0 <= v <= 100:
-            raise InputError(f"--{opt}", "PCT", "must be a percentage in [0, 100]")
+            raise InputError(f"--{name}", "PCT", "must be a percentage in [0, 100]")
     if args.reorder_gap is not None and not (
         args.reorder_gap > 0 and math.isfinite(args.reorder_gap)
     ):
@@ -133,14 +140,12 @@ def _check_options(args: argparse.Namespace) -> None:
         ]
         if extra:
             raise InputError("--no-impairment", "options", f"cannot be combined with {extra[0]}")
-    for opt in ("log", "stats"):
-        path = getattr(args, opt)
-        if path is not None and not Path(path).resolve().parent.is_dir():
-            raise InputError(f"--{opt}", "FILE", f"the folder of '{path}' does not exist")
+    check_files((args.log, "--log"), (args.stats, "--stats"))
 
 
 def run(args: argparse.Namespace) -> int:
     from dualrate.runtime.impairment import DIRECTIONS, Impairment, link_impairments
+    from dualrate.runtime.journal import PeriodicStats
     from dualrate.runtime.relay import Relay, parse_address
     from dualrate.scenarios import load_scenario
 
@@ -168,10 +173,7 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(args.scenario, "network", str(exc)) from None
     log: TextIO | None = None
     if args.log is not None:
-        try:
-            log = open(args.log, "w")
-        except OSError as exc:
-            raise InputError("--log", "FILE", exc.strerror or "cannot be written") from None
+        log = open(args.log, "w")
     try:
         relay = Relay(
             listen,
@@ -186,22 +188,34 @@ def run(args: argparse.Namespace) -> int:
         if log is not None:
             log.close()
         raise
-    old = {s: signal.signal(s, lambda *_: relay.stop()) for s in (signal.SIGINT, signal.SIGTERM)}
+    stopped_by: signal.Signals | None = None
+
+    def on_signal(signum: int, frame: object) -> None:
+        nonlocal stopped_by
+        stopped_by = signal.Signals(signum)
+        relay.stop()
+
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     mode = "no impairment" if args.no_impairment else f"scenario {sc.name}, {args.loss_model}"
     print(
         f"dualrate relay: listening on {relay.address[0]}:{relay.address[1]}, forwarding to "
         f"{remote[0]}:{remote[1]} ({mode}, seed {seed}, time scale {args.time_scale:g})",
         flush=True,
     )
+    periodic = PeriodicStats(args.stats, relay.stats, [] if log is None else [log])
+    # No planned end: a signal (or --duration) is how a relay ends, and its stats complete.
+    reason = "error"
     try:
-        relay.run(args.duration)
+        relay.run(args.duration, tick=periodic.tick)
+        reason = "stopped (--duration)" if stopped_by is None else f"stopped ({stopped_by.name})"
     finally:
         stats = relay.stats()
-        relay.close()
-        if log is not None:
-            log.close()
-        if args.stats is not None:
-            Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n")
+        try:
+            periodic.close(complete=reason != "error", reason=reason)
+        finally:
+            relay.close()
+            if log is not None:
+                log.close()
     c = {d: stats[d] for d in DIRECTIONS}
     print(
         f"dualrate relay: {stats['decisions']} decisions; "

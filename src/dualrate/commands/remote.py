@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import json
+import math
+import signal
 import sys
-from pathlib import Path
 from typing import Any
 
+from dualrate.commands import _options as opt
 from dualrate.errors import InputError
+from dualrate.outputs import check_files
 from dualrate.runtime.keys import add_key_arguments, key_from_args
 from dualrate.strategies import STRATEGIES, get
 
@@ -27,18 +29,22 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--stats",
         default=None,
-        help="write statistics JSON here on every exit (SIGTERM included): received, "
-        "accepted, rejected by reason, applied, ...",
+        help="statistics JSON: received, accepted, rejected by reason, applied, ...; "
+        'rewritten every second with "complete": false, "reason": "running", and on every '
+        'exit with "complete": true and how it stopped (SIGTERM included)',
     )
-    p.add_argument("--time-scale", type=float, default=1.0, help="wall s per scenario s")
+    p.add_argument("--time-scale", type=opt.finite, default=1.0, help="wall s per scenario s")
     p.add_argument(
         "--wait-lr",
-        type=float,
+        type=opt.finite,
         default=None,
         help="tau^lr_max, scenario s (default: the delay law's bound, at most NT/2)",
     )
     p.add_argument(
-        "--max-wall", type=float, default=3600.0, help="stop after this many wall s (default 3600)"
+        "--max-wall",
+        type=opt.finite,
+        default=None,
+        help="stop after this many wall s (default: no limit, until SIGINT/SIGTERM)",
     )
     p.add_argument(
         "--rt-priority",
@@ -51,6 +57,7 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dualrate.runtime.blackchannel import new_session
+    from dualrate.runtime.journal import PeriodicStats
     from dualrate.runtime.netaddr import bind_udp, parse_addr
     from dualrate.runtime.realtime import enter_realtime
     from dualrate.runtime.remote import RemoteServer
@@ -67,9 +74,12 @@ def run(args: argparse.Namespace) -> int:
         if not 0 < args.wait_lr < sc.config.timing.NT:
             raise InputError("--wait-lr", "tau_lr_max", "must be in (0, NT)")
         wait = args.wait_lr
+    if args.max_wall is not None and not args.max_wall > 0:
+        raise InputError("--max-wall", "max_wall", "must be positive")
     key = key_from_args(args)
     if not 0 <= args.rt_priority <= 99:
         raise InputError("--rt-priority", "priority", "must be in 0..99")
+    check_files((args.stats, "--stats"))
     sock = bind_udp(parse_addr(args.listen, "--listen"), "--listen")
     stop = StopFlag().install()
     sched = enter_realtime(args.rt_priority)
@@ -86,13 +96,26 @@ def run(args: argparse.Namespace) -> int:
     print(f"dualrate remote: listening on {host}:{port}", flush=True)
     if key is None:
         print("dualrate remote: --insecure: packets are NOT authenticated", file=sys.stderr)
+    periodic = None
+    if args.stats:
+        periodic = PeriodicStats(args.stats, lambda: dict(server.stats(), scheduler=sched))
+    # No planned end: a signal (or --max-wall) is how a remote ends, and its stats complete.
+    reason = "error"
     try:
-        server.run(stop, max_wall=args.max_wall)
+        server.run(
+            stop,
+            max_wall=math.inf if args.max_wall is None else args.max_wall,
+            tick=None if periodic is None else periodic.tick,
+        )
+        reason = (
+            "stopped (--max-wall)"
+            if stop.signum is None
+            else f"stopped ({signal.Signals(stop.signum).name})"
+        )
     finally:
         sock.close()
-        if args.stats:
-            stats = dict(server.stats(), scheduler=sched)
-            Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n")
+        if periodic is not None:
+            periodic.close(complete=reason != "error", reason=reason)
     st = server.stats()["packets"]
     print(
         f"dualrate remote: {st['recv_lr']} measurements in, {st['sent_rl']} control packets out",

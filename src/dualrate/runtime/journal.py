@@ -112,6 +112,129 @@ class FineLog:
         self.f.write("".join(lines))
 
 
+class Syncer:
+    """A helper thread that fsyncs files and rewrites a JSON file atomically, off the loop
+    (``path`` ``None``: it only fsyncs).
+
+    :meth:`submit` hands it the new text (dropped if the last one is still being written);
+    an ``OSError`` of the thread is raised by the next :meth:`submit` or by :meth:`close`.
+
+    >>> import os, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "s.json")
+    >>> s = Syncer(path, [])
+    >>> s.submit("{}\\n"); s.close()
+    >>> open(path).read()
+    '{}\\n'
+    """
+
+    def __init__(self, path: str | Path | None, files: Sequence[IO[str]]) -> None:
+        self.path, self.files = path, files
+        self._jobs: queue.Queue[str | None] = queue.Queue(maxsize=1)
+        self._error: OSError | None = None
+        self._thread = threading.Thread(target=self._loop, name="syncer", daemon=True)
+        self._thread.start()
+
+    def _sync(self, text: str) -> None:
+        for f in self.files:
+            os.fsync(f.fileno())
+        if self.path is not None:
+            write_atomic(self.path, text)
+
+    def _loop(self) -> None:
+        while (text := self._jobs.get()) is not None:
+            try:
+                self._sync(text)
+            except OSError as exc:
+                self._error = exc
+                return
+
+    def check(self) -> None:
+        """Raise the thread's ``OSError``, if it had one."""
+        if self._error is not None:
+            raise self._error
+
+    def submit(self, text: str) -> None:
+        self.check()
+        try:
+            self._jobs.put_nowait(text)
+        except queue.Full:  # the last one is still being written
+            pass
+
+    def close(self, text: str | None = None) -> None:
+        """Stop the thread; then write ``text`` (if given) in this thread."""
+        while self._thread.is_alive():
+            try:
+                self._jobs.put(None, timeout=0.1)
+                break
+            except queue.Full:  # the thread is writing the last job (or died on an error)
+                continue
+        self._thread.join()
+        self.check()
+        if text is not None:
+            self._sync(text)
+
+
+def stats_text(stats: dict[str, Any], *, complete: bool, reason: str) -> str:
+    """The stats JSON with ``"complete"`` and ``"reason"`` last.
+
+    >>> print(stats_text({"n": 1}, complete=False, reason="running"))
+    {
+      "n": 1,
+      "complete": false,
+      "reason": "running"
+    }
+    <BLANKLINE>
+    """
+    return json.dumps(dict(stats, complete=complete, reason=reason), indent=2) + "\n"
+
+
+class PeriodicStats:
+    """The stats JSON of a process that runs until it is stopped (``remote``, ``relay``),
+    rewritten as it runs, and the flushes of its logs (``path`` ``None``: the logs only).
+
+    :meth:`tick`, called by the adapter's loop at each wake-up, flushes ``files`` and, every
+    ``every`` wall s (or 50 times the wall time the last stats took, whichever is longer: at
+    most 2 % of the loop), hands ``stats_of()`` with ``"complete": false, "reason":
+    "running"`` to a :class:`Syncer`, which fsyncs the files and rewrites ``path``.
+
+    >>> import os, tempfile
+    >>> path = os.path.join(tempfile.mkdtemp(), "s.json")
+    >>> p = PeriodicStats(path, lambda: {"n": 1}, every=0.0)
+    >>> p.tick(); p.close(complete=True, reason="stopped (SIGTERM)")
+    >>> json.loads(open(path).read())["reason"]
+    'stopped (SIGTERM)'
+    """
+
+    def __init__(
+        self,
+        path: str | Path | None,
+        stats_of: Callable[[], dict[str, Any]],
+        files: Sequence[IO[str]] = (),
+        *,
+        every: float = 1.0,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self._stats_of, self._files, self._every, self._clock = stats_of, files, every, clock
+        self._syncer = Syncer(path, files)
+        self._next = clock()
+
+    def tick(self) -> None:
+        for f in self._files:
+            f.flush()
+        now = self._clock()
+        if now >= self._next:
+            text = stats_text(self._stats_of(), complete=False, reason="running")
+            cost = self._clock() - now
+            self._next = now + max(self._every, 50 * cost)
+            self._syncer.submit(text)
+
+    def close(self, *, complete: bool, reason: str) -> None:
+        """The final stats (the files are flushed and fsynced first)."""
+        for f in self._files:
+            f.flush()
+        self._syncer.close(stats_text(self._stats_of(), complete=complete, reason=reason))
+
+
 class LocalJournal:
     """The log, trace, fine log and stats of a local run, written as it goes.
 
@@ -181,11 +304,8 @@ class LocalJournal:
         self._longest = 0.0  # wall s of the longest period written so far
         self._synced = clock()
         self._closed = False
-        self._jobs: queue.Queue[str | None] = queue.Queue(maxsize=1)
-        self._error: OSError | None = None
         self.flush()
-        self._thread = threading.Thread(target=self._sync_loop, name="journal", daemon=True)
-        self._thread.start()
+        self._syncer = Syncer(stats, self._files)
 
     def _open(self, path: str | Path, header: Sequence[str] | None) -> IO[str]:
         f = open(path, "w", newline="", encoding="utf-8")
@@ -212,8 +332,6 @@ class LocalJournal:
     def idle(self, rem: float, awaiting: bool) -> bool:
         """Work for a wait of ``rem`` wall s before the next deadline (``awaiting``: the
         current period's control packet has not come yet). Returns whether it did some."""
-        if self._error is not None:
-            raise self._error
         if rem < max(self._margin, 4 * self._longest):
             return False
         t0 = self._clock()
@@ -221,10 +339,7 @@ class LocalJournal:
             self.write_next()
         elif not awaiting and t0 - self._synced >= self._sync_every:
             self._synced = t0
-            try:
-                self._jobs.put_nowait(self._stats_text("running", complete=False))
-            except queue.Full:  # the last sync is still being written
-                pass
+            self._syncer.submit(stats_text(self._stats_of(), complete=False, reason="running"))
         else:
             return False
         self._longest = max(self._longest, self._clock() - t0)
@@ -234,35 +349,16 @@ class LocalJournal:
         for f in self._files:
             f.flush()
 
-    def _stats_text(self, reason: str, *, complete: bool) -> str:
-        return json.dumps(dict(self._stats_of(), complete=complete, reason=reason), indent=2) + "\n"
-
-    def _sync(self, text: str) -> None:
-        for f in self._files:
-            os.fsync(f.fileno())
-        write_atomic(self.stats_path, text)
-
-    def _sync_loop(self) -> None:
-        while (text := self._jobs.get()) is not None:
-            try:
-                self._sync(text)
-            except OSError as exc:
-                self._error = exc
-                return
-
     def close(self, *, complete: bool, reason: str) -> None:
         """Write what is left, fsync, close the files and write the final stats."""
         if self._closed:
             return
         self._closed = True
-        self._jobs.put(None)
-        self._thread.join()
         try:
             while self.pending > 0:
                 self.write_next()
-            self._sync(self._stats_text(reason, complete=complete))
+            self.flush()
+            self._syncer.close(stats_text(self._stats_of(), complete=complete, reason=reason))
         finally:
             for f in self._files:
                 f.close()
-        if self._error is not None:
-            raise self._error

@@ -162,10 +162,13 @@ class Relay:
 
     # -- the loop ----------------------------------------------------------------------------
 
-    def run(self, duration: float | None = None) -> None:
-        """Relay until :meth:`stop` is called or ``duration`` s have passed."""
+    def run(self, duration: float | None = None, tick: Callable[[], None] | None = None) -> None:
+        """Relay until :meth:`stop` is called or ``duration`` s have passed; ``tick()`` is
+        called at every wake-up (the log's flush, the periodic stats: it must not block)."""
         end = None if duration is None else self.clock() + duration
         while not self._stopping:
+            if tick is not None:
+                tick()
             self._send_due()
             now = self.clock()
             if end is not None and now >= end:

@@ -56,8 +56,14 @@ class RemoteServer:
             except OSError:
                 self.errors["send_errors"] += 1
 
-    def run(self, stop: Callable[[], bool], max_wall: float = math.inf) -> None:
-        """Serve until ``stop()`` is true (checked at least every 0.2 s) or ``max_wall`` s."""
+    def run(
+        self,
+        stop: Callable[[], bool],
+        max_wall: float = math.inf,
+        tick: Callable[[], None] | None = None,
+    ) -> None:
+        """Serve until ``stop()`` is true (checked at least every 0.2 s) or ``max_wall`` s;
+        ``tick()`` is called at every wake-up (the periodic stats: it must not block)."""
         sock, session = self.sock, self.session
         sock.setblocking(False)
         mono, perf = time.monotonic, time.perf_counter
@@ -96,6 +102,8 @@ class RemoteServer:
                 self._send(now)
                 if len(self.compute_timeout) < MAX_SAMPLES:
                     self.compute_timeout.append(perf() - t0)
+            if tick is not None:
+                tick()
 
     def stats(self) -> dict[str, Any]:
         """The session's counters with the adapter's: compute time, errors, the process."""

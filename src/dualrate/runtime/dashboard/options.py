@@ -20,6 +20,7 @@ import socket
 import sys
 from typing import TYPE_CHECKING, Any
 
+from dualrate.commands._options import finite
 from dualrate.errors import InputError
 from dualrate.runtime.netaddr import parse_addr
 
@@ -44,7 +45,7 @@ def add_dashboard_arguments(p: argparse.ArgumentParser, *, local: bool = True) -
     if local:
         p.add_argument(
             "--dashboard-hold",
-            type=float,
+            type=finite,
             default=0.0,
             metavar="S",
             help="keep serving the page S wall seconds after the run (default 0)",
