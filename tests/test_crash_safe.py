@@ -190,3 +190,22 @@ def test_a_local_that_ends_as_planned_says_complete(tmp_path: Path) -> None:
     stats = json.loads((tmp_path / "l.json").read_text())
     assert (stats["complete"], stats["reason"]) == (True, "finished")
     assert len(_rows(tmp_path / "l.csv")) == stats["periods"] == 10
+
+
+@rt.realtime
+def test_an_experiment_interrupted_writes_the_summary_of_the_runs_that_finished(
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "exp"
+    args = ["experiment", "--strategy", "di-p", "--duration", "60", "--time-scale", "0.05"]
+    with rt.Processes() as procs:
+        p = procs.start([*args, "--out", str(out), "--rt-priority", "0"])
+        nominal = out / "nominal" / "local.json"
+        rt.wait_for(lambda: nominal.exists() and json.loads(nominal.read_text())["complete"], 120)
+        rt.wait_for(lambda: (out / "dd-np" / "log.csv").exists(), 60)  # the next run began
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(60) == 130
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["complete"], summary["reason"]) == (False, "interrupted (SIGTERM)")
+    assert "nominal" in summary and summary["strategies"] == {}
+    assert summary["nominal"]["E"] == 0.0

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -11,6 +10,7 @@ from typing import Any
 
 from dualrate.commands import _options as opt
 from dualrate.errors import InputError
+from dualrate.outputs import check_folder, write_json
 from dualrate.runtime.dashboard.options import add_dashboard_arguments, experiment_dashboard
 from dualrate.strategies import STRATEGIES
 
@@ -21,7 +21,8 @@ def register(sub: Any) -> None:
         help="run remote, relay and local on loopback for nominal and each strategy (Table 4)",
         description="Start remote, impairment relay and local as child processes for the "
         "nominal run (no impairment) and each strategy; compute J1, J2 against the nominal "
-        "run, draw Figure 10/11-style plots, write DIR/summary.json.",
+        "run, draw Figure 10/11-style plots, write DIR/summary.json (on SIGINT/SIGTERM: of the "
+        'runs that finished, with "complete": false).',
     )
     # The networked strategies, as runtime.experiment.NETWORKED, without importing the runtime.
     networked = [s.name for s in STRATEGIES.values() if s.networked]
@@ -94,23 +95,34 @@ def run(args: argparse.Namespace) -> int:
         NETWORKED,
         PAPER_TABLE4,
         ChildError,
+        Interrupted,
         rt_priority_available,
         run_experiment,
+        summarise_runs,
     )
     from dualrate.scenarios import load_scenario
 
     sc = load_scenario(args.scenario)
-    if not (args.duration > 0 and math.isfinite(args.duration)):
+    if not args.duration > 0:
         raise InputError("--duration", "duration", "must be positive")
     if not args.time_scale > 0:
         raise InputError("--time-scale", "time_scale", "must be positive")
     out = Path(args.out)
+    check_folder(out, "--out")
     strategies = list(NETWORKED) if args.strategy == "all" else ["dd-np", args.strategy]
     strategies = list(dict.fromkeys(strategies))
     prio = rt_priority_available() if args.rt_priority is None else args.rt_priority
     dashboard = experiment_dashboard(args.dashboard)
     from tqdm import tqdm
 
+    facts = dict(
+        scenario=sc.name,
+        duration=args.duration,
+        time_scale=args.time_scale,
+        rt_priority=prio,
+        paper_table4=PAPER_TABLE4,
+        metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the local's actuations",
+    )
     with tqdm(total=1 + len(strategies), desc="experiment runs", file=sys.stderr) as bar:
         try:
             summary, results = run_experiment(
@@ -127,15 +139,22 @@ def run(args: argparse.Namespace) -> int:
         except ChildError as exc:
             print(f"dualrate experiment: error: {exc}", file=sys.stderr)
             return 1
-    summary.update(
-        scenario=sc.name,
-        duration=args.duration,
-        time_scale=args.time_scale,
-        rt_priority=prio,
-        paper_table4=PAPER_TABLE4,
-        metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the local's actuations",
-    )
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        except Interrupted as exc:
+            # The runs that finished, marked incomplete; the one going on is left out.
+            part: dict[str, Any] = {"transport": "udp", "strategies": {}}
+            if exc.runs:
+                part = summarise_runs(exc.runs, sc.reference, sc.config.timing.NT)[0]
+            part.update(facts, complete=False, reason=f"interrupted ({exc.signal})")
+            write_json(out / "summary.json", part)
+            print(format_table(part))
+            print(
+                f"dualrate experiment: interrupted ({exc.signal}); wrote {out}/summary.json "
+                f"of the {len(exc.runs)} runs that finished",
+                file=sys.stderr,
+            )
+            return 130
+    summary.update(facts, complete=True, reason="finished")
+    write_json(out / "summary.json", summary)
     from dualrate.plotting import plot_responses
 
     nom = {"nominal": results["nominal"]}

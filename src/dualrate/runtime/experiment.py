@@ -46,6 +46,15 @@ class ChildError(RuntimeError):
     """A child process failed; the message names it and quotes its last stderr line."""
 
 
+class Interrupted(KeyboardInterrupt):
+    """The experiment was stopped by ``signal`` (``"SIGINT"``, ``"SIGTERM"``); ``runs``
+    are the runs that had finished."""
+
+    def __init__(self, signal: str, runs: dict[str, Run]) -> None:
+        super().__init__(signal)
+        self.signal, self.runs = signal, runs
+
+
 class Children:
     """The child processes of an experiment; :meth:`stop_all` ends every one of them."""
 
@@ -313,7 +322,7 @@ def _terminate_as_interrupt() -> Iterator[None]:
     """SIGTERM to the experiment behaves like Ctrl-C, so that children are shut down."""
 
     def handler(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
+        raise KeyboardInterrupt("SIGTERM")
 
     old = signal.signal(signal.SIGTERM, handler)
     try:
@@ -335,7 +344,8 @@ def run_experiment(
     dashboard: str | None = None,
 ) -> tuple[dict[str, Any], dict[str, SimulationResult]]:
     """Run nominal and ``strategies``; returns the summary and the responses. ``dashboard``:
-    ``HOST:PORT`` where each run's local serves the live page in turn."""
+    ``HOST:PORT`` where each run's local serves the live page in turn. A SIGINT or SIGTERM
+    raises :class:`Interrupted` with the runs that had finished."""
     out.mkdir(parents=True, exist_ok=True)
     names = ["nominal", *[s for s in strategies if s != "nominal"]]
     runs: dict[str, Run] = {}
@@ -357,6 +367,9 @@ def run_experiment(
                 children.stop_all()
                 if progress is not None:
                     progress.update(1)
+        except KeyboardInterrupt as exc:
+            children.stop_all()
+            raise Interrupted(str(exc.args[0]) if exc.args else "SIGINT", runs) from None
         finally:
             children.stop_all()
     sc = load_scenario(scenario)
