@@ -31,6 +31,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -53,8 +54,9 @@ def _probe(folder: Path, name: str, flag: str) -> None:
     os.remove(probe)
 
 
-def check_folder(path: str | Path, flag: str) -> None:
-    """An output folder: created (with its parents) if missing, and writable.
+def check_folder(path: str | Path, flag: str, files: Iterable[str] = ()) -> None:
+    """An output folder: created (with its parents) if missing, and writable; and each of
+    ``files`` (names in it) can be written there (:func:`check_file`).
 
     Raises :class:`InputError` naming ``path`` and ``flag`` when ``path`` (or a parent) is
     not a folder, or no file can be created in it.
@@ -67,10 +69,13 @@ def check_folder(path: str | Path, flag: str) -> None:
     except OSError as exc:
         raise InputError(name, flag, f"cannot be created: {_reason(exc, 'error')}") from None
     _probe(p, name, flag)
+    for f in files:
+        check_file(p / f, flag)
 
 
-def check_file(path: str | Path, flag: str) -> None:
-    """An output file: its folder exists, it is not a folder, and it can be written.
+def check_file(path: str | Path, flag: str, *, make_folder: bool = False) -> None:
+    """An output file: its folder exists (with ``make_folder``: is created if missing), it
+    is not a folder, and it can be written.
 
     An existing file is opened for append and closed (its content is kept); for a new file
     a probe is created in the folder and removed.
@@ -79,6 +84,14 @@ def check_file(path: str | Path, flag: str) -> None:
     if p.is_dir():
         raise InputError(name, flag, "is a folder, not a file")
     parent = p.parent
+    if make_folder and not parent.exists():
+        try:
+            parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            reason = _reason(exc, "error")
+            raise InputError(
+                name, flag, f"folder {str(parent)!r} cannot be created: {reason}"
+            ) from None
     if not parent.is_dir():
         what = "is not a folder" if parent.exists() else "does not exist"
         raise InputError(name, flag, f"folder {str(parent)!r} {what}")

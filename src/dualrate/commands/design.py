@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 from dualrate.commands import _options as opt
 from dualrate.errors import InputError
 from dualrate.fit import LAWS
+from dualrate.outputs import check_file
 
 if TYPE_CHECKING:  # the engine is imported by run(), so that --help stays fast
     from dualrate.fit.design import Design
@@ -57,6 +58,8 @@ def run(args: argparse.Namespace) -> int:
     opt.at_least(args, "seeds", 0)
     sc = load_scenario(args.scenario)
     opt.duration(args, sc)
+    out = Path(args.out)
+    check_file(out, "--out", make_folder=True)
     base, file = read_document(args.scenario)
     trace, fit = fit_trace(args.trace, em=not args.no_em)
     try:
@@ -69,8 +72,6 @@ def run(args: argparse.Namespace) -> int:
         f"{Path(args.trace).name} (quantile {args.quantile:g}).\n"
         "The notes in [choices] named design_* say how each design number was chosen."
     )
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     designed = write_scenario(out, design.scenario(sc, args.trace), base, header)
     j1: dict[str, Any] = {}
     if args.seeds > 0:

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 from dualrate.commands import _options as opt
 from dualrate.errors import InputError
+from dualrate.outputs import check_files
 
 if TYPE_CHECKING:  # the fit is imported by run(), so that --help stays fast
     from dualrate.fit.network import NetworkFit
@@ -48,6 +49,7 @@ def fit_trace(path: str, *, em: bool = True) -> tuple[Trace, NetworkFit]:
 
 
 def run(args: argparse.Namespace) -> int:
+    check_files((args.plot, "--plot"))
     trace, fit = fit_trace(args.trace, em=not args.no_em)
     if args.plot:
         plot_fit(trace, fit, args.plot)

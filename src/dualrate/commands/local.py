@@ -62,7 +62,7 @@ def register(sub: Any) -> None:
         default=0,
         help="SCHED_FIFO priority 1-99 for the loop (default 0: normal scheduling)",
     )
-    add_dashboard_arguments(p)
+    add_dashboard_arguments(p, number=opt.finite)
     p.set_defaults(func=run)
 
 

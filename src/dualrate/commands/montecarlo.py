@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from dualrate.commands import _options as opt
+from dualrate.outputs import check_folder
 
 
 def register(sub: Any) -> None:
@@ -48,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
     opt.at_least(args, "runs")
     opt.at_least(args, "chunk")
+    check_folder(args.out, "--out", ["montecarlo.json"])
     if args.workers is None:
         args.workers = default_workers()
     workers = opt.at_least(args, "workers")
@@ -82,7 +84,6 @@ def run(args: argparse.Namespace) -> int:
         bar.n = args.runs  # the per-period shares are floats
         bar.refresh()
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     doc = dict(stats)
     doc["meta"] = {
         "scenario": sc.name,

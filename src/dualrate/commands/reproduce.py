@@ -17,6 +17,14 @@ from pathlib import Path
 from typing import Any
 
 from dualrate.commands import _options as opt
+from dualrate.outputs import check_folder
+
+OUTPUTS = (
+    *("table1.json", "table2.json", "table3.json", "beyond.json", "sensing.json", "report.md"),
+    *(f"figure{n}.png" for n in (6, 7, 8, 9, 12)),
+    "figure-velocity.png",
+)
+"""The files ``reproduce`` writes in ``--out``."""
 
 SEED_COUNTS = (
     ("seeds", 100, 2, "Monte Carlo realisations for Table 1"),
@@ -71,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     lis_sc = load_scenario(args.lissajous)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_folder(out, "--out", OUTPUTS)
     ref = sc.reference
     t0 = time.perf_counter()
 

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 
 from dualrate.commands import _options as opt
 from dualrate.errors import InputError
+from dualrate.outputs import check_folder
 
 if TYPE_CHECKING:  # the engine is imported by run(), so that --help stays fast
     from dualrate.network.realisation import Realisation
@@ -73,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
 
     sc = opt.variant(args, load_scenario(args.scenario))
     dur = opt.duration(args, sc)
+    files = [*(f"{n}.csv" for n in opt.strategies(args)), "summary.json", "response.png"]
+    check_folder(args.out, "--out", files)
     tm = sc.config.timing
     n_periods = math.ceil(tm.steps(dur) / tm.steps_per_period)
     reference = Table.read_csv(args.reference) if args.reference else None
@@ -86,7 +89,6 @@ def run(args: argparse.Namespace) -> int:
         real = sc.realise(args.seed, n_periods=n_periods)
     names = opt.strategies(args)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     results: dict[str, SimulationResult] = {}
     for name in names:
         results[name] = simulate(system, name, real, duration=dur)

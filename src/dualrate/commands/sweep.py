@@ -17,6 +17,7 @@ from typing import Any
 
 from dualrate.commands import _options as opt
 from dualrate.errors import InputError
+from dualrate.outputs import check_folder
 from dualrate.simulate.sweep import PARAMETERS
 
 Row = dict[str, Any]
@@ -67,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
         )
     for pt in points:  # fail fast on a bad value, before any worker starts
         apply_point(sc, pt)
+    check_folder(args.out, "--out", [f"sweep.{args.format}", "sweep.png"])
     names = opt.strategies(args)
     workers = default_workers() if args.workers is None else args.workers
     if workers < 1:
@@ -80,7 +82,6 @@ def run(args: argparse.Namespace) -> int:
     wall = time.perf_counter() - t0
     workers = min(workers, len(tasks))
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     path = write_table(table, out, args.format)
     plot_sweep(table, list(grid), names, args.metric, out / "sweep.png", title=sc.name)
     backend = f"dask {args.dask}" if args.dask else f"{workers} local process(es)"

@@ -18,9 +18,9 @@ import errno
 import os
 import socket
 import sys
+from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
-from dualrate.commands._options import finite
 from dualrate.errors import InputError
 from dualrate.runtime.netaddr import parse_addr
 
@@ -31,9 +31,14 @@ if TYPE_CHECKING:
 OPTION = "--dashboard"
 
 
-def add_dashboard_arguments(p: argparse.ArgumentParser, *, local: bool = True) -> None:
-    """``--dashboard [HOST:]PORT``; for ``local`` also ``--dashboard-hold`` and
-    ``--dashboard-label``."""
+def add_dashboard_arguments(
+    p: argparse.ArgumentParser,
+    *,
+    local: bool = True,
+    number: Callable[[str], float] = float,
+) -> None:
+    """``--dashboard [HOST:]PORT``; for ``local`` also ``--dashboard-hold`` (parsed with
+    ``number``: the commands' ``finite``) and ``--dashboard-label``."""
     p.add_argument(
         OPTION,
         default=None,
@@ -45,7 +50,7 @@ def add_dashboard_arguments(p: argparse.ArgumentParser, *, local: bool = True) -
     if local:
         p.add_argument(
             "--dashboard-hold",
-            type=finite,
+            type=number,
             default=0.0,
             metavar="S",
             help="keep serving the page S wall seconds after the run (default 0)",
