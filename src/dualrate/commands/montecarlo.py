@@ -10,11 +10,15 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from dualrate.commands import _options as opt
 from dualrate.outputs import check_folder
+
+if TYPE_CHECKING:  # the engine is imported by run(), so that --help stays fast
+    from dualrate.scenarios import Scenario
 
 
 def register(sub: Any) -> None:
@@ -46,9 +50,11 @@ _BAR = "{l_bar}{bar}| {n:.0f}/{total_fmt} runs [{elapsed}<{remaining}]"
 
 def run(args: argparse.Namespace) -> int:
     from dualrate.parallel import default_workers, start_workers
+    from dualrate.simulate.budget import check_memory
 
     opt.at_least(args, "runs")
     opt.at_least(args, "chunk")
+    check_memory(args.runs, opt.strategies(args))  # before any allocation
     check_folder(args.out, "--out", ["montecarlo.json"])
     if args.workers is None:
         args.workers = default_workers()
@@ -68,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
     dur = opt.duration(args, sc)
     names = opt.strategies(args)
     seed = sc.seed if args.seed is None else args.seed
+    print_eta(sc, names, dur, seed, args.runs, args.chunk, min(workers, tasks))
     with tqdm(total=args.runs, desc="montecarlo", unit="run", bar_format=_BAR, disable=None) as bar:
         stats, perf = timed_montecarlo(
             sc.system(),
@@ -100,6 +107,29 @@ def run(args: argparse.Namespace) -> int:
     )
     print(f"wrote {out}/montecarlo.json")
     return 0
+
+
+ETA_FROM = 10_000
+"""Runs from which a probe times the runs and the ETA is printed before they start."""
+
+
+def print_eta(
+    sc: Scenario, names: list[str], duration: float, seed: int, runs: int, chunk: int, workers: int
+) -> None:
+    """With :data:`ETA_FROM` runs or more: the memory and the time the runs will take, from a
+    probe of a few chunks (stderr)."""
+    from dualrate.simulate.budget import format_duration, probe, result_bytes
+
+    if runs < ETA_FROM:
+        return
+    cost = probe(sc.system(), sc.network, names, duration=duration, seed=seed)
+    print(
+        f"dualrate montecarlo: {runs} runs, results about {result_bytes(runs, names) / 1e6:.3g} "
+        f"MB; ETA about {format_duration(cost.eta(runs, chunk, workers))} on {workers} "
+        f"process(es) (a probe: {cost.per_run * 1e3:.3g} ms a run)",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def format_stats(stats: dict[str, Any]) -> str:

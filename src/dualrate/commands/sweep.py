@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -51,10 +52,18 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from dualrate.commands.montecarlo import ETA_FROM
     from dualrate.parallel import default_workers, run_tasks
     from dualrate.scenarios import load_scenario
+    from dualrate.simulate.budget import check_memory, format_duration, probe
     from dualrate.simulate.montecarlo import METRICS, STATS
-    from dualrate.simulate.sweep import apply_point, grid_points, parse_grid, run_point
+    from dualrate.simulate.sweep import (
+        POINT_CHUNK,
+        apply_point,
+        grid_points,
+        parse_grid,
+        run_point,
+    )
 
     sc = load_scenario(args.scenario)
     grid = parse_grid(args.grid)
@@ -68,12 +77,28 @@ def run(args: argparse.Namespace) -> int:
         )
     for pt in points:  # fail fast on a bad value, before any worker starts
         apply_point(sc, pt)
-    check_folder(args.out, "--out", [f"sweep.{args.format}", "sweep.png"])
     names = opt.strategies(args)
     workers = default_workers() if args.workers is None else args.workers
     if workers < 1:
         raise InputError("--workers", "workers", "must be an integer >= 1")
+    # Every worker keeps the results of its point's runs until their statistics are taken.
+    check_memory(args.runs, names, concurrent=min(workers, len(points)))
+    check_folder(args.out, "--out", [f"sweep.{args.format}", "sweep.png"])
     tasks = [(args.scenario, pt, names, args.runs, args.duration, args.seed) for pt in points]
+    if len(points) * args.runs >= ETA_FROM:
+        v = apply_point(sc, points[0])
+        dur = v.duration if args.duration is None else args.duration
+        seed = v.seed if args.seed is None else args.seed
+        cost = probe(v.system(), v.network, names, duration=dur, seed=seed)
+        rounds = -(-len(points) // min(workers, len(points)))
+        eta = rounds * cost.eta(args.runs, POINT_CHUNK, 1)
+        print(
+            f"dualrate sweep: {len(points)} points x {args.runs} runs; ETA about "
+            f"{format_duration(eta)} on {min(workers, len(points))} process(es) (a probe of "
+            f"the first point: {cost.per_run * 1e3:.3g} ms a run)",
+            file=sys.stderr,
+            flush=True,
+        )
     t0 = time.perf_counter()
     with tqdm(total=len(points), desc="sweep", unit="point", disable=None) as bar:
         table: list[Row] = run_tasks(

@@ -118,6 +118,10 @@ def apply_point(sc: Scenario, point: dict[str, float | int]) -> Scenario:
         raise InputError("--grid", key, reason) from None
 
 
+POINT_CHUNK = 1000
+"""Runs of a point simulated together."""
+
+
 def run_point(
     scenario: str,
     point: dict[str, float | int],
@@ -125,7 +129,7 @@ def run_point(
     runs: int,
     duration: float | None,
     seed: int | None,
-    chunk: int = 1000,
+    chunk: int = POINT_CHUNK,
 ) -> dict[str, Any]:
     """One row of the sweep: the point's parameters and the statistics of every index.
 

@@ -1,0 +1,80 @@
+"""Bounded work: a Monte Carlo or a sweep whose results would not fit in memory is refused
+before it starts, with the estimate; a long one prints its ETA first."""
+
+from __future__ import annotations
+
+import time
+import tracemalloc
+from pathlib import Path
+
+import pytest
+
+from dualrate.cli import main
+from dualrate.errors import InputError
+from dualrate.scenarios import load_scenario
+from dualrate.simulate.budget import RunCost, check_memory, result_bytes, simulated
+from dualrate.simulate.montecarlo import simulate_runs
+
+HUGE = str(10**12)
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["montecarlo", "--runs", HUGE],
+        ["sweep", "--grid", "p=0.1:0.5:3", "--runs", HUGE],
+    ],
+    ids=lambda argv: argv[0],
+)
+def test_a_huge_number_of_runs_is_refused_quickly_without_allocating(
+    argv: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    tracemalloc.start()
+    t0 = time.monotonic()
+    code = main([*argv, "--out", str(tmp_path / "out")])
+    wall = time.monotonic() - t0
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and wall < 5.0
+    assert peak < 50e6  # bytes: nothing of the TBs the runs would need
+    assert len(err) == 1 and "--runs: runs: 10^12 runs" in err[0] and "available" in err[0]
+    assert not (tmp_path / "out").exists()  # refused before anything was written
+
+
+@pytest.mark.parametrize("strategies", [["di-p"], ["dd-np", "dd-p", "di-p"]])
+def test_the_estimate_is_the_arrays_a_batch_keeps_per_run(strategies: list[str]) -> None:
+    sc = load_scenario("paper")
+    runs = 24
+    res = simulate_runs(sc.system(), sc.network, strategies, runs=runs, duration=1.0, seed=3)
+    kept = sum(
+        a.nbytes for m in ("E", "O", "J1", "J2", "ymax", "ymin") for a in getattr(res, m).values()
+    )
+    assert sorted(res.E) == sorted(simulated(strategies))
+    assert result_bytes(runs, strategies) == kept + runs * 3 * 8  # + the summary's copies
+
+
+def test_runs_that_fit_are_not_refused() -> None:
+    need = result_bytes(1000, ["di-p"])
+    assert check_memory(1000, ["di-p"], available=need) == need
+    with pytest.raises(InputError, match="at most 999 runs fit"):
+        check_memory(1000, ["di-p"], available=need - 1)
+
+
+def test_the_eta_counts_whole_chunks_per_process() -> None:
+    cost = RunCost(fixed=1.0, per_run=0.01)
+    assert cost.eta(runs=250, chunk=100, workers=1) == 3 * (1.0 + 1.0)
+    assert cost.eta(runs=250, chunk=100, workers=3) == 1.0 + 1.0
+    assert cost.eta(runs=50, chunk=100, workers=2) == 1.0 + 0.5
+
+
+def test_the_eta_is_printed_before_the_runs_start(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import dualrate.commands.montecarlo as mc
+
+    monkeypatch.setattr(mc, "ETA_FROM", 10)
+    argv = ["montecarlo", "--runs", "20", "--duration", "1", "--workers", "1"]
+    assert main([*argv, "--out", str(tmp_path)]) == 0
+    err = capsys.readouterr().err
+    assert "dualrate montecarlo: 20 runs, results about 0.00432 MB; ETA about" in err
