@@ -215,6 +215,7 @@ class PeriodicStats:
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self._stats_of, self._files, self._every, self._clock = stats_of, files, every, clock
+        self._path = path
         self._syncer = Syncer(path, files)
         self._next = clock()
 
@@ -223,7 +224,11 @@ class PeriodicStats:
             f.flush()
         now = self._clock()
         if now >= self._next:
-            text = stats_text(self._stats_of(), complete=False, reason="running")
+            text = (
+                ""
+                if self._path is None
+                else stats_text(self._stats_of(), complete=False, reason="running")
+            )
             cost = self._clock() - now
             self._next = now + max(self._every, 50 * cost)
             self._syncer.submit(text)
@@ -232,7 +237,12 @@ class PeriodicStats:
         """The final stats (the files are flushed and fsynced first)."""
         for f in self._files:
             f.flush()
-        self._syncer.close(stats_text(self._stats_of(), complete=complete, reason=reason))
+        final = (
+            ""
+            if self._path is None
+            else stats_text(self._stats_of(), complete=complete, reason=reason)
+        )
+        self._syncer.close(final)
 
 
 class LocalJournal:
