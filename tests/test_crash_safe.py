@@ -100,22 +100,32 @@ def test_the_journal_writes_the_bytes_the_writers_at_the_end_wrote(
     assert stats == {"periods": local.periods, "complete": True, "reason": "finished"}
 
 
-def test_the_journal_holds_a_period_back_only_while_its_successors_packet_is_awaited(
+def test_the_journal_writes_the_rows_at_once_and_the_fine_rows_in_a_long_wait(
     tmp_path: Path,
 ) -> None:
     sc = load_scenario("experiment")
     local, plant = local_session(sc, duration=2.0)
     link = Link(local, remote_session(sc), plant)
     journal = LocalJournal(
-        tmp_path / "log.csv", tmp_path / "t.csv", tmp_path / "s.json", dict, local.records
+        *(tmp_path / "log.csv", tmp_path / "t.csv", tmp_path / "s.json", dict),
+        local.records,
+        plant.events,
+        fine=tmp_path / "fine.csv",
+        plant=sc.plant(),
+        reference=sc.reference,
+        timing=sc.config.timing,
+        steps=sc.config.timing.steps(2.0),
     )
-    link.run(until=3 * sc.config.timing.NT + 1e-6)  # periods 0..2 closed, 3 begun
-    assert journal.pending == 3
-    assert journal.idle(1.0, True) and journal.idle(1.0, True)
-    assert not journal.idle(1.0, True)  # period 2 waits for period 3's packet
-    assert not journal.idle(0.001, False)  # too short a wait for a period's rows
+    link.run(until=sc.config.timing.NT + 1e-6)  # period 0 closed, 1 begun
+    assert journal.idle(0.001, True) and len(_rows(tmp_path / "log.csv")) == 1
+    assert not journal.idle(1.0, True)  # the packet of period 1 is awaited
+    assert not journal.idle(0.001, False)  # too short a wait for the fine rows
     assert journal.idle(1.0, False) and journal.pending == 0
+    link.run(until=3 * sc.config.timing.NT + 1e-6)  # periods 1, 2 closed, 3 begun
+    assert journal.idle(0.001, True) and journal.idle(0.001, True)  # rows, then fine rows
+    assert journal.pending == 1 and not journal.idle(0.001, True)
     journal.close(complete=False, reason="interrupted (SIGTERM)")
+    assert len(_rows(tmp_path / "fine.csv")) == 3 * sc.config.timing.steps_per_period
 
 
 # -- the processes, killed ---------------------------------------------------------------------
@@ -126,38 +136,38 @@ def _rows(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
-def _periods_elapsed(stats: dict[str, object], killed_at: float, NT: float) -> int:
-    start = stats["mono_start"]
-    assert isinstance(start, float)
-    return int((killed_at - start) / (NT * rt.SCALE))
-
-
 @rt.realtime
 def test_a_local_killed_mid_run_leaves_every_period_but_the_last_two(tmp_path: Path) -> None:
+    """SIGKILL after some periods: every period the remote saw begin, but the last two, is on
+    disk, each row complete. The local is frozen (SIGSTOP) first, so that the remote's count
+    of its measurements is the number of periods begun, whatever the load."""
     sc = load_scenario("experiment")
-    NT = sc.config.timing.NT
     args = [*rt.local_args(tmp_path, "", 60.0), "--fine-log", str(tmp_path / "l.fine.csv")]
-    with rt.remote_thread(None) as (_, _, addr):
+    with rt.remote_thread(None) as (server, _, addr):
         args[args.index("--remote") + 1] = f"{addr[0]}:{addr[1]}"
         with rt.Processes() as procs:
             p = procs.start(args)
             stats_file = tmp_path / "l.json"
             rt.wait_for(lambda: stats_file.exists() and len(_rows(tmp_path / "l.csv")) >= 12)
+            p.send_signal(signal.SIGSTOP)
+            time.sleep(0.5)  # the last measurement reaches the remote
+            begun = max(st.recv_lr for st in list(server.session.plants.values()))
             p.kill()
-            killed_at = time.monotonic()
             p.wait(10)
     stats = json.loads(stats_file.read_text())
     assert (stats["complete"], stats["reason"]) == (False, "running")
     log, trace = _rows(tmp_path / "l.csv"), _rows(tmp_path / "l.trace.csv")
     n = len(log)
-    assert n >= _periods_elapsed(stats, killed_at, NT) - 2
+    assert begun - 2 <= n <= begun - 1  # the current period is not closed
     assert [int(r["k"]) for r in log] == list(range(n))
     assert [int(r["k"]) for r in trace] == list(range(n))
     for row in log:
         assert None not in row.values() and row["source"] in ("actual", "predicted", "fallback")
         float(row["t"]), float(row["y"])
     fine = np.loadtxt(tmp_path / "l.fine.csv", delimiter=",", skiprows=1, ndmin=2)
-    assert fine.shape == (n * sc.config.timing.steps_per_period, 4)
+    spp = sc.config.timing.steps_per_period
+    assert fine.shape[1] == 4 and fine.shape[0] % spp == 0
+    assert n - 2 <= fine.shape[0] // spp <= n
 
 
 @rt.realtime

@@ -2,13 +2,14 @@
 
 :class:`LocalJournal` reads the periods the session closed so far and, in the socket
 adapter's waits (:meth:`LocalJournal.idle`), writes for each one a complete row of the log
-(``k,t,r,y,source,tau,lr_lost,rl_lost``), of the trace (``k,lr_lost,rl_lost,tau``) and of
-the fine log (``t,r,y,u`` at the basic period, from the simulated plant's actuation events
-of that period: :class:`FineLog`). Every file is flushed after each period and fsynced every
-``sync_every`` wall seconds; the stats JSON is rewritten atomically at the same interval
-with ``"complete": false, "reason": "running"``. After a SIGKILL the files hold every period
-but the last one or two (the current one, whose rows are written once it closed, and the one
-before while its successor's control packet is awaited) and parse.
+(``k,t,r,y,source,tau,lr_lost,rl_lost``) and of the trace (``k,lr_lost,rl_lost,tau``) as soon
+as it closed, and its rows of the fine log (``t,r,y,u`` at the basic period, from the
+simulated plant's actuation events of that period: :class:`FineLog`) in a wait long enough
+for them, at the latest once the next period closed too. Every file is flushed after each
+write and fsynced every ``sync_every`` wall seconds; the stats JSON is rewritten atomically at
+the same interval with ``"complete": false, "reason": "running"``. After a SIGKILL the log
+and the trace hold every period but the current one (and, within microseconds of a period's
+end, the one just closed), the fine log every period but the last one or two, and all parse.
 
 A period's row is final when the period closes: the actuator takes a control packet of
 period k only during period k (an older one is refused as late), so the record's ``tau``,
@@ -249,11 +250,11 @@ class LocalJournal:
     """The log, trace, fine log and stats of a local run, written as it goes.
 
     The socket adapter calls :meth:`idle` while it waits for its next deadline; the journal
-    writes a closed period there (log, trace and fine rows; flushed) when the wait is long
-    enough and no control packet is awaited, so that the writing never delays a packet nor
-    an actuation. A period is written at the latest once the next one closed too (a lost
-    control packet does not hold it back longer). Every ``sync_every`` s a helper thread
-    fsyncs the CSVs and rewrites the stats (the stats are taken in the loop's thread).
+    writes there the log's and the trace's row of a period as soon as it closed, and its fine
+    rows when the wait is long enough and no control packet is awaited, so that the longer
+    writing does not delay a packet nor an actuation; at the latest once the next period
+    closed too. Every ``sync_every`` s a helper thread fsyncs the CSVs and rewrites the stats
+    (the stats are taken in the loop's thread).
 
     Parameters
     ----------
@@ -310,8 +311,9 @@ class LocalJournal:
             if plant is None or reference is None or timing is None:
                 raise ValueError("fine: needs plant, reference and timing")
             self._fine = FineLog(self._open(fine, None), plant, reference, timing, steps)
-        self._written = 0
-        self._longest = 0.0  # wall s of the longest period written so far
+        self._rows_written = 0  # periods in the log and the trace
+        self._fine_written = 0  # periods written whole (the fine log too)
+        self._typical = 0.0  # wall s a period's fine rows take (moving average)
         self._synced = clock()
         self._closed = False
         self.flush()
@@ -326,34 +328,56 @@ class LocalJournal:
 
     @property
     def pending(self) -> int:
-        """Closed periods not written yet."""
-        return len(self._records) - self._written
+        """Closed periods whose rows are not all written yet (the fine log's lag)."""
+        return len(self._records) - self._fine_written
+
+    def write_rows(self) -> None:
+        """Write the log and trace rows of every closed period not written yet, and flush."""
+        records = self._records
+        if self._rows_written == len(records):
+            return
+        new = records[self._rows_written :]
+        self._log.write("".join(log_row(r) for r in new))
+        self._trace.write("".join(trace_row(r) for r in new))
+        self._rows_written = len(records)
+        self._log.flush()
+        self._trace.flush()
 
     def write_next(self) -> None:
-        """Write the next closed period (its log, trace and fine rows) and flush."""
-        r = self._records[self._written]
-        self._log.write(log_row(r))
-        self._trace.write(trace_row(r))
+        """Write the rows of the next closed period (its fine rows with the log's and the
+        trace's) and flush."""
+        self.write_rows()
         if self._fine is not None:
-            self._fine.period(r.k, self._events)
-        self._written += 1
-        self.flush()
+            self._fine.period(self._records[self._fine_written].k, self._events)
+            self._fine.f.flush()
+        self._fine_written += 1
 
     def idle(self, rem: float, awaiting: bool) -> bool:
         """Work for a wait of ``rem`` wall s before the next deadline (``awaiting``: the
-        current period's control packet has not come yet). Returns whether it did some."""
-        if rem < max(self._margin, 4 * self._longest):
+        current period's control packet has not come yet). Returns whether it did some.
+
+        The log's and the trace's rows of a closed period are written at the first call (a
+        few tens of microseconds). The fine rows (milliseconds) wait for a call without a
+        packet awaited and with a wait of at least ``margin`` or 4 times their usual write
+        time; but once a second period has closed they are written at once.
+        """
+        if rem <= 0:
             return False
+        if self._rows_written < len(self._records):
+            self.write_rows()
+            return True
+        long_enough = not awaiting and rem >= max(self._margin, 4 * self._typical)
         t0 = self._clock()
-        if self.pending > (1 if awaiting else 0):
+        if self.pending >= 2 or (self.pending == 1 and long_enough):
             self.write_next()
-        elif not awaiting and t0 - self._synced >= self._sync_every:
+            dt = self._clock() - t0
+            self._typical = dt if self._typical == 0 else 0.9 * self._typical + 0.1 * dt
+            return True
+        if long_enough and t0 - self._synced >= self._sync_every:
             self._synced = t0
             self._syncer.submit(stats_text(self._stats_of(), complete=False, reason="running"))
-        else:
-            return False
-        self._longest = max(self._longest, self._clock() - t0)
-        return True
+            return True
+        return False
 
     def flush(self) -> None:
         for f in self._files:
