@@ -145,8 +145,8 @@ def _check_options(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dualrate.runtime.impairment import DIRECTIONS, Impairment, link_impairments
-    from dualrate.runtime.journal import PeriodicStats
     from dualrate.runtime.relay import Relay, parse_address
+    from dualrate.runtime.syncer import PeriodicStats
     from dualrate.scenarios import load_scenario
 
     _check_options(args)

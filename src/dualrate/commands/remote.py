@@ -57,12 +57,12 @@ def register(sub: Any) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from dualrate.runtime.blackchannel import new_session
-    from dualrate.runtime.journal import PeriodicStats
     from dualrate.runtime.netaddr import bind_udp, parse_addr
     from dualrate.runtime.realtime import enter_realtime
     from dualrate.runtime.remote import RemoteServer
     from dualrate.runtime.remote_session import RemoteSession, default_wait_lr
     from dualrate.runtime.signals import StopFlag
+    from dualrate.runtime.syncer import PeriodicStats
     from dualrate.scenarios import load_scenario
 
     sc = load_scenario(args.scenario)
