@@ -118,7 +118,10 @@ class Sensor:
             return float(v)
         return np.asarray(v, dtype=float)
 
-    def sample(self, y: float, x: tuple[float, ...], z: float) -> tuple[float, tuple[float, ...]]:
+
+    def sample(
+        self, y: float, x: tuple[float, ...], z: float
+    ) -> tuple[float, tuple[float, ...]]:
         """What the measurement carries for the true output ``y`` and state ``x``: the
         measured position and the sensed state (empty when the sensor measures the output
         only; with noise or quantisation the position component ``x[0]`` is the measured

@@ -38,7 +38,9 @@ def _case(sc: Scenario, estimator: str | None, noise_std: float) -> Scenario:
     if estimator is None:
         return sc.variant(measures="state", quantum=0.0, noise_std=0.0)
     quantum = sc.sensor.quantum
-    return sc.variant(measures="output", quantum=quantum, noise_std=noise_std, estimator=estimator)
+    return sc.variant(
+        measures="output", quantum=quantum, noise_std=noise_std, estimator=estimator
+    )
 
 
 def _indexes(y: np.ndarray, nom: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -70,7 +72,9 @@ def sensing_study(sc: Scenario, seeds: int, duration: float | None = None) -> di
     for estimator, noise_std in plan:
         v = _case(sc, estimator, noise_std)
         real = realise_batch(v.network, n, run_seeds, t, sensor=v.sensor)
-        res = simulate_batch(v.system(), ["dd-np", *STRATEGIES], real, duration=dur, keep_y=True)
+        res = simulate_batch(
+            v.system(), ["dd-np", *STRATEGIES], real, duration=dur, keep_y=True
+        )
         E0, O0 = _indexes(res.y["dd-np"], ideal)
         row: dict[str, Any] = {"sensing": estimator or "state", "noise_std": noise_std}
         for name in STRATEGIES:
