@@ -219,3 +219,27 @@ def test_an_experiment_interrupted_writes_the_summary_of_the_runs_that_finished(
     assert (summary["complete"], summary["reason"]) == (False, "interrupted (SIGTERM)")
     assert "nominal" in summary and summary["strategies"] == {}
     assert summary["nominal"]["E"] == 0.0
+
+
+# -- remote and relay: no planned end, their stats say how they stopped ------------------------
+
+
+@rt.realtime
+def test_the_remote_and_the_relay_say_how_they_stopped(tmp_path: Path) -> None:
+    remote = ["remote", "--listen", "127.0.0.1:0", "--insecure", "--max-wall", "1.5"]
+    relay = ["relay", "--listen", "127.0.0.1:0", "--to", "127.0.0.1:9", "--duration", "1.5"]
+    for name, argv, reason in (
+        ("remote", remote, "stopped (--max-wall)"),
+        ("relay", relay, "stopped (--duration)"),
+    ):
+        r = rt.run([*argv, "--stats", str(tmp_path / f"{name}.json")], timeout=60)
+        assert r.returncode == 0, r.stderr
+        stats = json.loads((tmp_path / f"{name}.json").read_text())
+        assert (stats["complete"], stats["reason"]) == (True, reason), name
+
+
+def test_the_remote_runs_until_a_signal_by_default() -> None:
+    from dualrate.cli import build_parser
+
+    args = build_parser("remote").parse_args(["remote", "--listen", ":0", "--insecure"])
+    assert args.max_wall is None
