@@ -221,7 +221,7 @@ if __name__ == "__main__":  # the docs' picture: python tests/test_dashboard_bro
         _driver = start_browser(_webdriver, Path(folder) / "profile")
         try:
             # SCHED_FIFO where allowed, as `experiment` runs the local
-            from dualrate.runtime.experiment import rt_priority_available
+            from dualrate.runtime.realtime import rt_priority_available
 
             prio = rt_priority_available()
             follow_live_run(_driver, Path(folder), shots=Path(sys.argv[1]), rt_priority=prio)

@@ -22,9 +22,9 @@ from dualrate.runtime.experiment import (
     Run,
     load_result,
     relay_lr_lost,
-    rt_priority_available,
 )
 from dualrate.runtime.experiment_axes import run_axes_one
+from dualrate.runtime.realtime import rt_priority_available
 from dualrate.scenarios import load_scenario
 
 PARITY_SCALE = 0.5

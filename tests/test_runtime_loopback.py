@@ -28,11 +28,12 @@ from dualrate.cli import main
 from dualrate.network.realisation import Realisation
 from dualrate.runtime.blackchannel import new_session
 from dualrate.runtime.clock import ScaledClock
-from dualrate.runtime.experiment import relay_lr_lost, rt_priority_available
+from dualrate.runtime.experiment import relay_lr_lost
 from dualrate.runtime.local import LocalNode
 from dualrate.runtime.local_session import LocalSession
 from dualrate.runtime.netaddr import free_port
 from dualrate.runtime.plant_io import SimulatedPlant
+from dualrate.runtime.realtime import rt_priority_available
 from dualrate.runtime.remote import RemoteServer
 from dualrate.runtime.remote_session import RemoteSession
 from dualrate.scenarios import load_scenario

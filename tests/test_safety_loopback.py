@@ -26,8 +26,8 @@ import pytest
 import rt
 from dualrate.cli import main
 from dualrate.runtime import protocol as P
-from dualrate.runtime.experiment import rt_priority_available
 from dualrate.runtime.keys import write_key
+from dualrate.runtime.realtime import rt_priority_available
 from dualrate.runtime.tags import TAG_SIZE
 from dualrate.scenarios import load_scenario
 

@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
 from typing import Any
 
+from dualrate.commands import _options as opt
 from dualrate.errors import InputError
+from dualrate.outputs import check_folder, write_json
 from dualrate.runtime.dashboard.options import add_dashboard_arguments, experiment_dashboard
 from dualrate.strategies import STRATEGIES
 
@@ -20,16 +21,19 @@ def register(sub: Any) -> None:
         help="run remote, relay and local on loopback for nominal and each strategy (Table 4)",
         description="Start remote, impairment relay and local as child processes for the "
         "nominal run (no impairment) and each strategy; compute J1, J2 against the nominal "
-        "run, draw Figure 10/11-style plots, write DIR/summary.json. A scenario with "
-        "[reference_y] (lissajous) runs both axes: one remote, a relay and a local per axis "
-        "on one clock; Figure 12 and DIR/report.md.",
+        "run, draw Figure 10/11-style plots, write DIR/summary.json (on SIGINT/SIGTERM: of the "
+        'runs that finished, with "complete": false). A scenario with [reference_y] '
+        "(lissajous) runs both axes: one remote, a relay and a local per axis on one clock; "
+        "Figure 12 and DIR/report.md.",
     )
     # The networked strategies, as runtime.experiment.NETWORKED, without importing the runtime.
     networked = [s.name for s in STRATEGIES.values() if s.networked]
     p.add_argument("--strategy", default="all", choices=[*networked, "all"], help="default all")
     p.add_argument("--scenario", default="experiment", help="built-in name or TOML file")
-    p.add_argument("--duration", type=float, default=20.0, help="scenario seconds (default 20)")
-    p.add_argument("--time-scale", type=float, default=0.5, help="wall s per scenario s")
+    p.add_argument(
+        "--duration", type=opt.finite, default=20.0, help="scenario seconds (default 20)"
+    )
+    p.add_argument("--time-scale", type=opt.finite, default=0.5, help="wall s per scenario s")
     p.add_argument(
         "--seed",
         type=int,
@@ -55,7 +59,7 @@ def register(sub: Any) -> None:
 
 def format_table(summary: dict[str, Any]) -> str:
     """Table 4 analogue beside the paper's values, then the timing figures."""
-    from dualrate.runtime.experiment import PAPER_TABLE4
+    from dualrate.paper_values import TABLE4
 
     lines = [
         f"{'output':<8}{'E':>10}{'J1 %':>9}{'O':>10}{'J2 %':>9}   |"
@@ -70,7 +74,7 @@ def format_table(summary: dict[str, Any]) -> str:
         )
 
     for name, row in summary["strategies"].items():
-        pp = PAPER_TABLE4.get(name, {})
+        pp = TABLE4.get(name, {})
         lines.append(
             f"{name:<8}{f(row['E'], 10, 2)}{f(row['J1'], 9, 2)}{f(row['O'], 10, 4)}"
             f"{f(row['J2'], 9, 2)}   |{f(pp.get('E'), 9, 2)}{f(pp.get('J1'), 8, 2)}"
@@ -95,21 +99,24 @@ def format_table(summary: dict[str, Any]) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dualrate.paper_values import TABLE4
     from dualrate.runtime.experiment import (
         NETWORKED,
-        PAPER_TABLE4,
         ChildError,
-        rt_priority_available,
+        Interrupted,
         run_experiment,
+        summarise_runs,
     )
+    from dualrate.runtime.realtime import rt_priority_available
     from dualrate.scenarios import load_scenario
 
     sc = load_scenario(args.scenario)
-    if not (args.duration > 0 and math.isfinite(args.duration)):
+    if not args.duration > 0:
         raise InputError("--duration", "duration", "must be positive")
     if not args.time_scale > 0:
         raise InputError("--time-scale", "time_scale", "must be positive")
     out = Path(args.out)
+    check_folder(out, "--out")
     strategies = list(NETWORKED) if args.strategy == "all" else ["dd-np", args.strategy]
     strategies = list(dict.fromkeys(strategies))
     prio = rt_priority_available() if args.rt_priority is None else args.rt_priority
@@ -120,6 +127,15 @@ def run(args: argparse.Namespace) -> int:
     dashboard = experiment_dashboard(args.dashboard)
     from tqdm import tqdm
 
+    facts = dict(
+        scenario=sc.name,
+        duration=args.duration,
+        time_scale=args.time_scale,
+        rt_priority=prio,
+        paper_table4=TABLE4,
+        metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the "
+        + ("twin's log of its writes" if args.plant_io == "opcua" else "local's actuations"),
+    )
     with tqdm(total=1 + len(strategies), desc="experiment runs", file=sys.stderr) as bar:
         try:
             summary, results = run_experiment(
@@ -137,16 +153,22 @@ def run(args: argparse.Namespace) -> int:
         except ChildError as exc:
             print(f"dualrate experiment: error: {exc}", file=sys.stderr)
             return 1
-    summary.update(
-        scenario=sc.name,
-        duration=args.duration,
-        time_scale=args.time_scale,
-        rt_priority=prio,
-        paper_table4=PAPER_TABLE4,
-        metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the "
-        + ("twin's log of its writes" if args.plant_io == "opcua" else "local's actuations"),
-    )
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        except Interrupted as exc:
+            # The runs that finished, marked incomplete; the one going on is left out.
+            part: dict[str, Any] = {"transport": "udp", "strategies": {}}
+            if exc.runs:
+                part = summarise_runs(exc.runs, sc.reference, sc.config.timing.NT)[0]
+            part.update(facts, complete=False, reason=f"interrupted ({exc.signal})")
+            write_json(out / "summary.json", part)
+            print(format_table(part))
+            print(
+                f"dualrate experiment: interrupted ({exc.signal}); wrote {out}/summary.json "
+                f"of the {len(exc.runs)} runs that finished",
+                file=sys.stderr,
+            )
+            return 130
+    summary.update(facts, complete=True, reason="finished")
+    write_json(out / "summary.json", summary)
     from dualrate.plotting import plot_responses
 
     nom = {"nominal": results["nominal"]}

@@ -3,21 +3,19 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
+import signal
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
+from dualrate.commands import _options as opt
 from dualrate.errors import InputError
+from dualrate.outputs import check_files
 from dualrate.runtime.dashboard.options import add_dashboard_arguments
 from dualrate.runtime.keys import add_key_arguments, key_from_args
 from dualrate.strategies import STRATEGIES, get
-
-if TYPE_CHECKING:  # the runtime is imported by run(), so that --help stays fast
-    from dualrate.runtime.records import LocalReport
-    from dualrate.scenarios import Scenario
 
 
 def register(sub: Any) -> None:
@@ -31,14 +29,17 @@ def register(sub: Any) -> None:
     p.add_argument("--strategy", default="di-p", choices=list(STRATEGIES), help="default di-p")
     p.add_argument("--remote", required=True, help="HOST:PORT of the remote (or of a relay)")
     add_key_arguments(p)
-    p.add_argument("--duration", type=float, required=True, help="scenario seconds")
-    p.add_argument("--time-scale", type=float, default=1.0, help="wall s per scenario s")
-    p.add_argument("--log", required=True, help="CSV, one row per sensor period")
+    p.add_argument("--duration", type=opt.finite, required=True, help="scenario seconds")
+    p.add_argument("--time-scale", type=opt.finite, default=1.0, help="wall s per scenario s")
+    p.add_argument(
+        "--log", required=True, help="CSV, one row per sensor period (written as the run goes)"
+    )
     p.add_argument(
         "--stats",
         required=True,
         help="JSON statistics: received, accepted, rejected by reason, applied by source, ... "
-        "(written on every exit, SIGTERM included)",
+        '(rewritten every second while the run goes, with "complete": false and a "reason" '
+        "until the run ends as planned)",
     )
     p.add_argument(
         "--trace",
@@ -95,7 +96,7 @@ def register(sub: Any) -> None:
         choices=("hold", "zero"),
         help="while the plant side fails: keep the last action, or write 0 when it is back",
     )
-    add_dashboard_arguments(p)
+    add_dashboard_arguments(p, number=opt.finite)
     p.set_defaults(func=run)
 
 
@@ -105,30 +106,17 @@ def trace_path(log: str) -> Path:
     return p.with_name(p.stem + ".trace.csv")
 
 
-def write_fine_log(path: str | Path, sc: Scenario, report: LocalReport, duration: float) -> None:
-    """``t,r,y,u`` at every basic period, rebuilt exactly from the plant's actuation events
-    (the writes that reached the device, through the scenario's plant)."""
-    import numpy as np
-
-    from dualrate.runtime.plant_io import write_trajectory_csv
-
-    tm = sc.config.timing
-    n = min(tm.steps(duration), len(report.records) * tm.steps_per_period)
-    t = np.arange(n, dtype=np.float64) * tm.t
-    write_trajectory_csv(path, sc.plant(), sc.reference, report.events, t)
-
-
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from dualrate.runtime.blackchannel import new_session
     from dualrate.runtime.clock import ScaledClock
     from dualrate.runtime.dashboard.options import start_dashboard
+    from dualrate.runtime.journal import LocalJournal
     from dualrate.runtime.local import LocalNode, stderr_line
     from dualrate.runtime.local_session import LocalSession
     from dualrate.runtime.netaddr import connect_udp, parse_addr
     from dualrate.runtime.plant_select import guarded_plant, plant_config
     from dualrate.runtime.realtime import enter_realtime
+    from dualrate.runtime.records import local_stats
     from dualrate.runtime.signals import StopFlag
     from dualrate.scenarios import load_scenario
     from dualrate.scenarios.axes import AXIS_PLANT_IDS, axis_scenario
@@ -149,12 +137,15 @@ def run(args: argparse.Namespace) -> int:
     addr = parse_addr(args.remote, "--remote")
     if addr[1] == 0:
         raise InputError("--remote", "address", "port 0 is not a remote")
-    for opt in (args.log, args.stats):
-        parent = Path(opt).parent
-        if not parent.is_dir():
-            raise InputError(opt, "file", f"folder {str(parent)!r} does not exist")
     if not 0 <= args.rt_priority <= 99:
         raise InputError("--rt-priority", "priority", "must be in 0..99")
+    trace = args.trace or trace_path(args.log)
+    check_files(
+        (args.log, "--log"),
+        (args.stats, "--stats"),
+        (trace, "--trace"),
+        (args.fine_log, "--fine-log"),
+    )
     io = plant_config(
         sc.plant_io,
         plant_io=args.plant_io,
@@ -198,27 +189,41 @@ def run(args: argparse.Namespace) -> int:
     if args.start_at is not None and args.start_at <= time.monotonic():
         late = time.monotonic() - args.start_at
         raise InputError("--start-at", "start_at", f"the instant passed {late:.3f} s ago")
-    try:
-        node.run(stop)
-    finally:
-        sock.close()
-        plant.close()
-        report = node.report()
-        stats = dict(
-            report.stats,
+    figures = node.figures
+    journal = LocalJournal(
+        args.log,
+        trace,
+        args.stats,
+        lambda: dict(
+            local_stats(session, figures),
             remote=f"{addr[0]}:{addr[1]}",
             scenario=sc.name,
             scheduler=sched,
             plant_io=io.kind,
-        )
-        Path(args.stats).write_text(json.dumps(stats, indent=2) + "\n")
+        ),
+        session.records,
+        plant.events,
+        fine=args.fine_log,
+        plant=sc.plant(),
+        reference=sc.reference,
+        timing=sc.config.timing,
+        steps=sc.config.timing.steps(args.duration),
+    )
+    node.idle = journal.idle
+    reason = "error"
+    try:
+        node.run(stop)
+        if stop.signum is not None:
+            reason = f"interrupted ({signal.Signals(stop.signum).name})"
+        elif len(session.records) == session.periods:
+            reason = "finished"
+    finally:
+        sock.close()
+        plant.close()
+        journal.close(complete=reason == "finished", reason=reason)
         if dash is not None:
             dash.stop(args.dashboard_hold, stop)
-    report.write_log(args.log)
-    unknown = np.array([r.lr_lost is None for r in report.records], dtype=bool)
-    report.realisation().write_csv(args.trace or trace_path(args.log), unknown_lr=unknown)
-    if args.fine_log:
-        write_fine_log(args.fine_log, sc, report, args.duration)
+    report = node.report()
     refusal = report.stats["refusal"]
     if refusal is not None:
         print(f"dualrate local: {refusal['reason']}", file=sys.stderr)

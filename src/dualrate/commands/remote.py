@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import json
+import math
+import signal
 import socket
 import sys
 from collections.abc import Callable
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from dualrate.commands import _options as opt
 from dualrate.errors import InputError
+from dualrate.outputs import check_files
 from dualrate.runtime.keys import add_key_arguments, key_from_args
 from dualrate.strategies import STRATEGIES, get
 
@@ -32,18 +34,22 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--stats",
         default=None,
-        help="write statistics JSON here on every exit (SIGTERM included): received, "
-        "accepted, rejected by reason, applied, ...",
+        help="statistics JSON: received, accepted, rejected by reason, applied, ...; "
+        'rewritten every second with "complete": false, "reason": "running", and on every '
+        'exit with "complete": true and how it stopped (SIGTERM included)',
     )
-    p.add_argument("--time-scale", type=float, default=1.0, help="wall s per scenario s")
+    p.add_argument("--time-scale", type=opt.finite, default=1.0, help="wall s per scenario s")
     p.add_argument(
         "--wait-lr",
-        type=float,
+        type=opt.finite,
         default=None,
         help="tau^lr_max, scenario s (default: the delay law's bound, at most NT/2)",
     )
     p.add_argument(
-        "--max-wall", type=float, default=3600.0, help="stop after this many wall s (default 3600)"
+        "--max-wall",
+        type=opt.finite,
+        default=None,
+        help="stop after this many wall s (default: no limit, until SIGINT/SIGTERM)",
     )
     p.add_argument(
         "--workers",
@@ -77,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
     from dualrate.runtime.remote_session import RemoteSession
     from dualrate.runtime.remote_workers import bind_group, run_workers
     from dualrate.runtime.signals import StopFlag
+    from dualrate.runtime.syncer import PeriodicStats
     from dualrate.scenarios import load_scenario
     from dualrate.scenarios.axes import AXIS_PLANT_IDS, axis_scenario, parse_axes
 
@@ -91,17 +98,23 @@ def run(args: argparse.Namespace) -> int:
         if not 0 < args.wait_lr < sc.config.timing.NT:
             raise InputError("--wait-lr", "tau_lr_max", "must be in (0, NT)")
         wait = args.wait_lr
+    if args.max_wall is not None and not args.max_wall > 0:
+        raise InputError("--max-wall", "max_wall", "must be positive")
     key = key_from_args(args)
     if not 0 <= args.rt_priority <= 99:
         raise InputError("--rt-priority", "priority", "must be in 0..99")
     if args.workers < 1:
         raise InputError("--workers", "workers", "must be at least 1")
+    check_files((args.stats, "--stats"))
     socks = bind_group(parse_addr(args.listen, "--listen"), args.workers, "--listen")
     stop = StopFlag().install()
     sched = enter_realtime(args.rt_priority)
     system = sc.system()
+    max_wall = math.inf if args.max_wall is None else args.max_wall
 
-    def serve(sock: socket.socket, stop: Callable[[], bool]) -> RemoteServer:
+    def serve(
+        sock: socket.socket, stop: Callable[[], bool], tick: Callable[[], None] | None = None
+    ) -> RemoteServer:
         session = RemoteSession(
             system,
             strategy,
@@ -113,8 +126,10 @@ def run(args: argparse.Namespace) -> int:
             log=stderr_line,
         )
         server = RemoteServer(session, sock)
+        if tick is not None:
+            servers.append(server)
         try:
-            server.run(stop, max_wall=args.max_wall)
+            server.run(stop, max_wall=max_wall, tick=tick)
         finally:
             sock.close()
         return server
@@ -123,23 +138,38 @@ def run(args: argparse.Namespace) -> int:
     print(f"dualrate remote: listening on {host}:{port}", flush=True)
     if key is None:
         print("dualrate remote: --insecure: packets are NOT authenticated", file=sys.stderr)
-    stats: dict[str, Any] = {}
+    # The stats: one worker rewrites them as it runs; several are summed when they end.
+    final: dict[str, Any] = {}
+    servers: list[RemoteServer] = []
+
+    def stats_of() -> dict[str, Any]:
+        return dict(servers[0].stats() if servers else final, scheduler=sched)
+
+    periodic = PeriodicStats(args.stats, stats_of) if args.stats else None
+    tick = None if periodic is None or args.workers > 1 else periodic.tick
+    # No planned end: a signal (or --max-wall) is how a remote ends, and its stats complete.
+    reason = "error"
     try:
         if args.workers == 1:
-            stats = serve(socks[0], stop).stats()
+            final = serve(socks[0], stop, tick).stats()
         else:
-            stats = run_workers(socks, serve, stop)
+            final = run_workers(socks, serve, stop)
+        reason = (
+            "stopped (--max-wall)"
+            if stop.signum is None
+            else f"stopped ({signal.Signals(stop.signum).name})"
+        )
     finally:
-        if args.stats:
-            Path(args.stats).write_text(json.dumps(dict(stats, scheduler=sched), indent=2) + "\n")
-    st = stats.get("packets", {"recv_lr": 0, "sent_rl": 0})
+        if periodic is not None:
+            periodic.close(complete=reason != "error", reason=reason)
+    st = final.get("packets", {"recv_lr": 0, "sent_rl": 0})
     print(
         f"dualrate remote: {st['recv_lr']} measurements in, {st['sent_rl']} control packets out",
         file=sys.stderr,
     )
-    if stats["authentication_failed"]:
+    if final.get("authentication_failed"):
         print(
-            f"dualrate remote: authentication failed on {stats['authentication_failed']} "
+            f"dualrate remote: authentication failed on {final['authentication_failed']} "
             "datagrams: wrong key?",
             file=sys.stderr,
         )

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import select
 import signal
 import subprocess
@@ -37,18 +36,20 @@ from dualrate.scenarios import load_scenario
 from dualrate.simulate.result import SimulationResult
 from dualrate.summary import summarise
 
-PAPER_TABLE4 = {
-    "dd-np": {"E": 290.55, "J1": 0.0, "O": 0.042, "J2": 0.0},
-    "dd-p": {"E": 207.53, "J1": 28.58, "O": 0.012, "J2": 70.80},
-    "di-p": {"E": 19.53, "J1": 93.28, "O": 0.001, "J2": 97.62},
-}
-"""Table 4 of the paper (experiment)."""
-
 NETWORKED = ("dd-np", "dd-p", "di-p")
 
 
 class ChildError(RuntimeError):
     """A child process failed; the message names it and quotes its last stderr line."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """The experiment was stopped by ``signal`` (``"SIGINT"``, ``"SIGTERM"``); ``runs``
+    are the runs that had finished."""
+
+    def __init__(self, signal: str, runs: dict[str, Run]) -> None:
+        super().__init__(signal)
+        self.signal, self.runs = signal, runs
 
 
 class Children:
@@ -329,7 +330,7 @@ def _terminate_as_interrupt() -> Iterator[None]:
     """SIGTERM to the experiment behaves like Ctrl-C, so that children are shut down."""
 
     def handler(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
+        raise KeyboardInterrupt("SIGTERM")
 
     old = signal.signal(signal.SIGTERM, handler)
     try:
@@ -353,7 +354,8 @@ def run_experiment(
 ) -> tuple[dict[str, Any], dict[str, SimulationResult]]:
     """Run nominal and ``strategies``; returns the summary and the responses. ``dashboard``:
     ``HOST:PORT`` where each run's local serves the live page in turn; ``plant_io``:
-    ``"sim"`` (the plant inside the local) or ``"opcua"`` (a twin per run)."""
+    ``"sim"`` (the plant inside the local) or ``"opcua"`` (a twin per run). A SIGINT or
+    SIGTERM raises :class:`Interrupted` with the runs that had finished."""
     out.mkdir(parents=True, exist_ok=True)
     names = ["nominal", *[s for s in strategies if s != "nominal"]]
     runs: dict[str, Run] = {}
@@ -376,21 +378,11 @@ def run_experiment(
                 children.stop_all()
                 if progress is not None:
                     progress.update(1)
+        except KeyboardInterrupt as exc:
+            children.stop_all()
+            raise Interrupted(str(exc.args[0]) if exc.args else "SIGINT", runs) from None
         finally:
             children.stop_all()
     sc = load_scenario(scenario)
     summary, results = summarise_runs(runs, sc.reference, sc.config.timing.NT)
     return {"plant_io": plant_io, **summary}, results
-
-
-def rt_priority_available() -> int:
-    """10 when this process may use SCHED_FIFO, else 0."""
-    try:
-        param = os.sched_param(10)
-        old = os.sched_getscheduler(0)
-        old_param = os.sched_getparam(0)
-        os.sched_setscheduler(0, os.SCHED_FIFO, param)
-        os.sched_setscheduler(0, old, old_param)
-        return 10
-    except (AttributeError, OSError):
-        return 0

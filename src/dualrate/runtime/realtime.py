@@ -27,3 +27,16 @@ def enter_realtime(priority: int) -> str:
     except (AttributeError, OSError) as exc:
         return f"normal ({getattr(exc, 'strerror', None) or exc})"
     return f"fifo:{priority}"
+
+
+def rt_priority_available() -> int:
+    """10 when this process may use SCHED_FIFO, else 0."""
+    try:
+        param = os.sched_param(10)
+        old = os.sched_getscheduler(0)
+        old_param = os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, param)
+        os.sched_setscheduler(0, old, old_param)
+        return 10
+    except (AttributeError, OSError):
+        return 0

@@ -70,8 +70,14 @@ class RemoteServer:
                 self.errors["send_errors"] += 1
         return len(out)
 
-    def run(self, stop: Callable[[], bool], max_wall: float = math.inf) -> None:
-        """Serve until ``stop()`` is true (checked at least every 0.2 s) or ``max_wall`` s."""
+    def run(
+        self,
+        stop: Callable[[], bool],
+        max_wall: float = math.inf,
+        tick: Callable[[], None] | None = None,
+    ) -> None:
+        """Serve until ``stop()`` is true (checked at least every 0.2 s) or ``max_wall`` s;
+        ``tick()`` is called at every wake-up (the periodic stats: it must not block)."""
         sock, session = self.sock, self.session
         sock.setblocking(False)
         recv = sock.recvfrom
@@ -116,6 +122,8 @@ class RemoteServer:
                 n = self._send(now)
                 if n and len(self.compute_timeout) < MAX_SAMPLES:
                     self.compute_timeout.extend([(perf() - t0) / n] * n)
+            if tick is not None:
+                tick()
 
     def stats(self) -> dict[str, Any]:
         """The session's counters with the adapter's: compute time, errors, the process."""
