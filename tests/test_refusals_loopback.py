@@ -166,7 +166,7 @@ def test_a_key_file_readable_by_others_is_warned_about(tmp_path: Path) -> None:
     os.chmod(key, 0o644)
     warning = f"WARNING: key file {key} is readable by others (mode 0644); chmod 600 {key}"
     for args in (
-        ["remote", "--listen", "127.0.0.1:0", "--key-file", str(key), "--max-wall", "0"],
+        ["remote", "--listen", "127.0.0.1:0", "--key-file", str(key), "--max-wall", "0.01"],
         ["local", "--remote", "127.0.0.1:0", "--key-file", str(key), "--duration", "1",
          "--log", str(tmp_path / "l.csv"), "--stats", str(tmp_path / "l.json")],
     ):  # fmt: skip

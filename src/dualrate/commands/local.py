@@ -63,7 +63,7 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--start-at",
-        type=float,
+        type=opt.finite,
         default=None,
         help="CLOCK_MONOTONIC instant (s) of scenario time 0, so that the locals of several "
         "axes share one clock (default: as soon as the local is set up)",

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from dualrate.commands import _options as opt
 from dualrate.errors import InputError
 
 
@@ -28,11 +29,11 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--listen", required=True, help="opc.tcp://HOST:PORT to bind (port 0: any free port)"
     )
-    p.add_argument("--time-scale", type=float, default=1.0, help="wall s per scenario s")
+    p.add_argument("--time-scale", type=opt.finite, default=1.0, help="wall s per scenario s")
     p.add_argument("--log", default=None, help="CSV t,u,y: one row per write (scenario s)")
     p.add_argument(
         "--duration",
-        type=float,
+        type=opt.finite,
         default=None,
         help="stop after this many scenario seconds of serving (default: until a signal)",
     )
@@ -63,9 +64,9 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(args.log, "file", f"folder {str(Path(args.log).parent)!r} does not exist")
     if (args.opcua_cert is None) != (args.opcua_key is None):
         raise InputError("--opcua-cert", "certificate", "give both --opcua-cert and --opcua-key")
-    for opt in (args.opcua_cert, args.opcua_key):
-        if opt is not None and not Path(opt).is_file():
-            raise InputError(opt, "file", "does not exist")
+    for path in (args.opcua_cert, args.opcua_key):
+        if path is not None and not Path(path).is_file():
+            raise InputError(path, "file", "does not exist")
     if not 0 <= args.rt_priority <= 99:
         raise InputError("--rt-priority", "priority", "must be in 0..99")
     twin = Twin(
