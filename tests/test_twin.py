@@ -12,10 +12,10 @@ from numpy.testing import assert_allclose
 import rt
 from dualrate.cli import main
 from dualrate.runtime.opcua.client import OpcUaPlant
-from dualrate.runtime.opcua.twin import NAMESPACE_URI, Twin, node_ids
+from dualrate.runtime.opcua.twin import NAMESPACE_URI, Twin
 from dualrate.runtime.plant_io import SimulatedPlant
 from dualrate.scenarios import load_scenario
-from dualrate.scenarios.plant_io import PlantIOConfig
+from dualrate.scenarios.plant_io import PlantIOConfig, node_ids
 
 
 @rt.realtime

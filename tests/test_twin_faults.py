@@ -43,7 +43,8 @@ def test_killing_the_twin_for_2_s_is_a_counted_fault_and_the_run_ends_with_exit_
         twin = procs.start(twin_args("opc.tcp://127.0.0.1:0", first))
         url = rt.address(twin)
         args = rt.local_args(tmp_path, f"{addr[0]}:{addr[1]}", duration, scale=scale)
-        local = procs.start([*args, "--plant-io", "opcua", "--opcua-url", url, "--fail-safe", "zero"])
+        io = ["--plant-io", "opcua", "--opcua-url", url, "--fail-safe", "zero"]
+        local = procs.start([*args, *io])
         rt.wait_for(lambda: len(_rows(first)) >= 20)  # the loop drives the twin
         twin.send_signal(signal.SIGKILL)
         twin.wait(10)

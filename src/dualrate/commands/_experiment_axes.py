@@ -65,7 +65,13 @@ def write_report(path: Path, summary: dict[str, Any], table: str) -> None:
             f"{summary['duration']:g} s of scenario time at time scale "
             f"{summary['time_scale']:g}, SCHED_FIFO priority {summary['rt_priority']} (remote) "
             f"and {summary['rt_priority_local']} (locals); one remote serving both axes, one "
-            f"relay and one local per axis on one clock; "
+            f"relay and one local per axis on one clock"
+            + (
+                "; the plant: one OPC UA twin serving both axes"
+                if summary.get("plant_io") == "opcua"
+                else ""
+            )
+            + "; "
             f"network of the axes: {net} (seeds {seeds}).",
             "",
             "| over UDP (this run) | simulated (the same scenario, duration and seed) |",
@@ -128,6 +134,7 @@ def run_axes(args: Any, sc: Any, strategies: list[str], prio: int) -> int:
                 seed=args.seed,
                 rt_priority=prio,
                 progress=bar,
+                plant_io=args.plant_io,
             )
         except ChildError as exc:
             print(f"dualrate experiment: error: {exc}", file=sys.stderr)
@@ -138,7 +145,8 @@ def run_axes(args: Any, sc: Any, strategies: list[str], prio: int) -> int:
         time_scale=args.time_scale,
         rt_priority=prio,
         rt_priority_local=local_priority(prio),
-        metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the local's actuations",
+        metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the "
+        + ("twin's log of its writes" if args.plant_io == "opcua" else "locals' actuations"),
     )
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     seed = sc.seed if args.seed is None else args.seed

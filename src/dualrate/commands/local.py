@@ -87,6 +87,12 @@ def register(sub: Any) -> None:
         help="the simulated plant, an OPC UA server, or a class of yours built as CLASS(scenario)",
     )
     g.add_argument("--opcua-url", default=None, help="opc.tcp://HOST:PORT of the OPC UA server")
+    g.add_argument(
+        "--opcua-axis",
+        default=None,
+        metavar="NAME",
+        help="the nodes of a twin's axis NAME: ns=2;s=dualrate.NAME.y, .u, .x (twin --axes)",
+    )
     g.add_argument("--opcua-cert", default=None, help="client certificate (with --opcua-key)")
     g.add_argument("--opcua-key", default=None, help="client private key (with --opcua-cert)")
     g.add_argument(
@@ -162,6 +168,7 @@ def run(args: argparse.Namespace) -> int:
         certificate=args.opcua_cert,
         private_key=args.opcua_key,
         fail_safe=args.fail_safe,
+        opcua_axis=args.opcua_axis,
     )
     sock = connect_udp(addr, "--remote")
     plant = guarded_plant(sc, io, time_scale=args.time_scale, mono=time.monotonic, log=stderr_line)

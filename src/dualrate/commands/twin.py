@@ -28,6 +28,12 @@ def register(sub: Any) -> None:
     p.add_argument(
         "--listen", required=True, help="opc.tcp://HOST:PORT to bind (port 0: any free port)"
     )
+    p.add_argument(
+        "--axes",
+        default=None,
+        help="serve these axes of a [reference_y] scenario, e.g. x,y: nodes "
+        "ns=2;s=dualrate.A.y, .u, .x per axis A (default: one axis, the plain ids)",
+    )
     p.add_argument("--time-scale", type=float, default=1.0, help="wall s per scenario s")
     p.add_argument("--log", default=None, help="CSV t,u,y: one row per write (scenario s)")
     p.add_argument(
@@ -52,8 +58,12 @@ def run(args: argparse.Namespace) -> int:
     from dualrate.runtime.realtime import enter_realtime
     from dualrate.runtime.signals import StopFlag
     from dualrate.scenarios import load_scenario
+    from dualrate.scenarios.axes import axis_scenario, parse_axes
 
     sc = load_scenario(args.scenario)
+    axes = [("", sc.plant())]
+    if args.axes is not None:
+        axes = [(a, axis_scenario(sc, a).plant()) for a in parse_axes(args.axes, sc)]
     if not args.time_scale > 0:
         raise InputError("--time-scale", "time_scale", "must be positive")
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
@@ -69,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
     if not 0 <= args.rt_priority <= 99:
         raise InputError("--rt-priority", "priority", "must be in 0..99")
     twin = Twin(
-        [("", sc.plant())],
+        axes,
         listen=args.listen,
         time_scale=args.time_scale,
         log=args.log,

@@ -91,11 +91,15 @@ def run_axes_one(
     rt_priority: int,
     local_args: LocalArgs | None = None,
     lead: float = START_LEAD,
+    plant_io: str = "sim",
 ) -> dict[str, Run]:
     """One remote, a relay and a local per axis for one strategy; returns each axis's
     :class:`Run` (``out/<strategy>/<axis>/``; the remote's stats and the link key are in
     ``out/<strategy>/``). ``nominal`` runs without impairment. ``local_args(axis)`` adds
-    arguments to that axis's local."""
+    arguments to that axis's local. With ``plant_io="opcua"`` one twin serving every axis
+    (``twin --axes``, its log ``out/<strategy>/twin.csv``) is the plant: each local drives its
+    axis's nodes (``--opcua-axis``), and each axis's ``fine.csv`` is rebuilt from the twin's
+    log of that axis."""
     folder = out / strategy
     folder.mkdir(parents=True, exist_ok=True)
     key_file = folder / "link.key"
@@ -104,6 +108,12 @@ def run_axes_one(
     rt = ["--rt-priority", str(rt_priority)]
     rt_local = ["--rt-priority", str(local_priority(rt_priority))]
     keyed = ["--key-file", str(key_file)]
+    twin = None
+    if plant_io == "opcua":
+        twin_args = ["--axes", ",".join(axes), "--listen", "opc.tcp://127.0.0.1:0"]
+        twin_args += ["--log", str(folder / "twin.csv")]
+        twin = children.start("twin", ["twin", *common, *rt, *twin_args], folder / "twin.err")
+        url = _read_address("twin", twin, folder / "twin.err", 60.0)
     remote = children.start(
         "remote",
         [
@@ -138,7 +148,9 @@ def run_axes_one(
             "--axis", a, "--plant-id", str(AXIS_PLANT_IDS[a]), "--start-at", f"{start_at:.6f}",
             "--duration", f"{duration:g}", "--seed", str(seed + i),
             "--log", str(run.path("log.csv")), "--stats", str(run.path("local.json")),
-            "--trace", str(run.path("trace.csv")), "--fine-log", str(run.path("fine.csv")),
+            "--trace", str(run.path("trace.csv")),
+            *(["--fine-log", str(run.path("fine.csv"))] if twin is None else
+              ["--plant-io", "opcua", "--opcua-url", url, "--opcua-axis", a]),
             *([] if local_args is None else local_args(a)),
         ]  # fmt: skip
         locals_[a] = children.start(f"local {a}", args, run.path("local.err"))
@@ -153,10 +165,18 @@ def run_axes_one(
     for name, p, err in [
         *((f"relay {a}", relays[a], runs[a].path("relay.err")) for a in axes),
         ("remote", remote, folder / "remote.err"),
+        *([] if twin is None else [("twin", twin, folder / "twin.err")]),
     ]:
         rc = children.stop(p)
         if rc != 0:
             raise ChildError(f"{name} exited {rc}: {_last_line(err)}")
+    if twin is not None:
+        from dualrate.runtime.opcua.twin_log import fine_log_of_run
+
+        sc = load_scenario(scenario)
+        for a in axes:
+            twin_log = folder / "twin.csv"
+            fine_log_of_run(runs[a].folder, axis_scenario(sc, a), duration, twin=twin_log, axis=a)
     return runs
 
 
@@ -226,9 +246,11 @@ def run_axes_experiment(
     progress: Any = None,
     axes: Sequence[str] | None = None,
     local_args: LocalArgs | None = None,
+    plant_io: str = "sim",
 ) -> tuple[dict[str, Any], dict[str, dict[str, SimulationResult]]]:
-    """Nominal and ``strategies`` on every axis of ``scenario`` (default: all its axes);
-    returns the summary and the responses by axis and strategy."""
+    """Nominal and ``strategies`` on every axis of ``scenario`` (default: all its axes), the
+    plant inside each local (``plant_io="sim"``) or a twin per run (``"opcua"``); returns the
+    summary and the responses by axis and strategy."""
     sc = load_scenario(scenario)
     axes = tuple(axes_of(sc) if axes is None else axes)
     base = sc.seed if seed is None else seed
@@ -251,6 +273,7 @@ def run_axes_experiment(
                     network=sc.axes_network,
                     rt_priority=rt_priority,
                     local_args=local_args,
+                    plant_io=plant_io,
                 )
                 children.stop_all()
                 if progress is not None:
@@ -259,6 +282,7 @@ def run_axes_experiment(
             children.stop_all()
     summary, results = summarise_axes(runs, sc, axes)
     summary.update(
+        plant_io=plant_io,
         axes_network=sc.axes_network,
         seeds={
             a: {"relay": relay_seeds(axes, base, sc.axes_network)[a], "sensor": base + i}

@@ -35,7 +35,7 @@ from dualrate.runtime.plant_guard import GuardedPlant, direct
 from dualrate.runtime.plant_io import PlantIO, PlantIOError, SimulatedPlant
 from dualrate.runtime.plant_worker import WorkerThread
 from dualrate.scenarios.loader import is_target
-from dualrate.scenarios.plant_io import PlantIOConfig
+from dualrate.scenarios.plant_io import PlantIOConfig, node_ids
 
 if TYPE_CHECKING:
     from dualrate.scenarios import Scenario
@@ -51,8 +51,14 @@ def plant_config(
     certificate: str | None = None,
     private_key: str | None = None,
     fail_safe: str | None = None,
+    opcua_axis: str | None = None,
 ) -> PlantIOConfig:
-    """``config`` (the scenario's ``[plant_io]``) with the command line's choices applied."""
+    """``config`` (the scenario's ``[plant_io]``) with the command line's choices applied;
+    ``opcua_axis`` names a twin's axis, whose node ids (:func:`node_ids`) replace the table's.
+
+    >>> plant_config(PlantIOConfig(), plant_io="opcua", opcua_axis="y").u_node
+    'ns=2;s=dualrate.y.u'
+    """
     changes: dict[str, Any] = {}
     if plant_io is not None:
         kind, _, target = plant_io.partition(":")
@@ -71,6 +77,10 @@ def plant_config(
         changes.update(certificate=certificate, private_key=private_key)
     if fail_safe is not None:
         changes["fail_safe"] = fail_safe
+    if opcua_axis is not None:
+        if not opcua_axis.isidentifier():
+            raise InputError("--opcua-axis", "axis", f"{opcua_axis!r}: must be a name, e.g. x")
+        changes.update(zip(("y_node", "u_node", "x_node"), node_ids(opcua_axis), strict=True))
     try:
         return dataclasses.replace(config, **changes)
     except ValueError as exc:

@@ -27,6 +27,19 @@ X_NODE = "ns=2;s=dualrate.x"
 """Default node of the state: array of Double; read only when the sensor measures the state."""
 
 
+def node_ids(axis: str) -> tuple[str, str, str]:
+    """The ``y``, ``u`` and ``x`` node ids of ``axis`` on a twin (``""``: the single axis,
+    the defaults; ``a``: ``ns=2;s=dualrate.a.y``, ...), as ``local --opcua-axis`` takes them.
+
+    >>> node_ids("")
+    ('ns=2;s=dualrate.y', 'ns=2;s=dualrate.u', 'ns=2;s=dualrate.x')
+    >>> node_ids("x")[:2]
+    ('ns=2;s=dualrate.x.y', 'ns=2;s=dualrate.x.u')
+    """
+    prefix = "dualrate." if not axis else f"dualrate.{axis}."
+    return tuple(f"ns=2;s={prefix}{n}" for n in ("y", "u", "x"))  # type: ignore[return-value]
+
+
 @dataclass(frozen=True)
 class PlantIOConfig:
     """How the local side reads and drives the plant.

@@ -24,12 +24,7 @@ and the instant on the host's monotonic clock (``time.monotonic``, shared by the
 of one host: a local's ``mono_start`` places the writes on its own scenario time), flushed
 row by row.
 
-Examples
---------
->>> node_ids("")
-('ns=2;s=dualrate.y', 'ns=2;s=dualrate.u', 'ns=2;s=dualrate.x')
->>> node_ids("x")[:2]
-('ns=2;s=dualrate.x.y', 'ns=2;s=dualrate.x.u')
+The ids are :func:`dualrate.scenarios.plant_io.node_ids`'s.
 """
 
 from __future__ import annotations
@@ -47,17 +42,12 @@ from asyncua import Server, ua
 from dualrate.plant import Plant
 from dualrate.runtime.clock import ScaledClock
 from dualrate.runtime.plant_io import SimulatedPlant
+from dualrate.scenarios.plant_io import node_ids
 
 logging.getLogger("asyncua").addHandler(logging.NullHandler())
 
 NAMESPACE_URI = "urn:dualrate:twin"
 """The twin's namespace; registered after the two standard ones, so its index is 2."""
-
-
-def node_ids(axis: str) -> tuple[str, str, str]:
-    """The ``y``, ``u`` and ``x`` node ids of ``axis`` (``""``: the single axis)."""
-    prefix = "dualrate." if not axis else f"dualrate.{axis}."
-    return tuple(f"ns=2;s={prefix}{n}" for n in ("y", "u", "x"))  # type: ignore[return-value]
 
 
 def parse_url(url: str, field: str = "--listen") -> tuple[str, int]:

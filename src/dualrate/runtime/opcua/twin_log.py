@@ -41,11 +41,19 @@ def read_twin_log(
     return [((float(r["wall"]) - mono_start) / time_scale, float(r["u"])) for r in rows]
 
 
-def fine_log_of_run(folder: Path, sc: Scenario, duration: float) -> None:
+def fine_log_of_run(
+    folder: Path,
+    sc: Scenario,
+    duration: float,
+    *,
+    twin: Path | None = None,
+    axis: str | None = None,
+) -> None:
     """``folder/fine.csv`` of an experiment's run through the twin: ``t,r,y,u`` at every
     basic period of the sensor periods the local logged (``log.csv``, within ``duration``),
-    rebuilt exactly from the twin's writes (``twin.csv``) on the local's scenario time
-    (``local.json``): the local's ``--fine-log`` format, with the twin as the plant."""
+    rebuilt exactly from the twin's writes (``twin``, default ``folder/twin.csv``; those of
+    ``axis`` on a twin of several) on the local's scenario time (``local.json``): the local's
+    ``--fine-log`` format, with the twin as the plant (``sc``: the axis's scenario)."""
     import numpy as np
 
     from dualrate.runtime.plant_io import write_trajectory_csv
@@ -54,7 +62,10 @@ def fine_log_of_run(folder: Path, sc: Scenario, duration: float) -> None:
     with open(folder / "log.csv") as f:
         periods = sum(1 for _ in f) - 1
     events = read_twin_log(
-        folder / "twin.csv", mono_start=local["mono_start"], time_scale=local["time_scale"]
+        folder / "twin.csv" if twin is None else twin,
+        mono_start=local["mono_start"],
+        time_scale=local["time_scale"],
+        axis=axis,
     )
     tm = sc.config.timing
     n = min(tm.steps(duration), periods * tm.steps_per_period)
