@@ -284,5 +284,5 @@ def test_opcua_builds_the_client_by_its_path_with_the_table_and_the_deadline(
     monkeypatch.setitem(sys.modules, "dualrate.runtime.opcua.client", client)
     cfg = plant_config(PlantIOConfig(fail_safe="zero"), plant_io="opcua", url="opc.tcp://h:4840")
     g = guarded_plant(SC, cfg, time_scale=0.5, mono=lambda: 0.0)
-    assert made == [(cfg, "output", 0.025)]
-    assert g.deadline == 0.025 and g.fail_safe == "zero" and g.runner is direct
+    assert made == [(cfg, "output", 0.05)]
+    assert g.deadline == 0.05 and g.fail_safe == "zero" and g.runner is direct

@@ -155,15 +155,18 @@ def open_driver(driver: PlantIO, where: str) -> None:
 
 
 def deadline(sc: Scenario, config: PlantIOConfig, time_scale: float) -> float:
-    """Wall seconds a read or write may take: ``timeout``, or half the fast period T.
+    """Wall seconds a read or write may take: ``timeout``, or the fast period T.
+
+    A call that ends within T ends before the next fast instant, so it costs no actuation;
+    a fault costs at least the period's measurement and the writes until a reconnection.
 
     >>> from dualrate.scenarios import load_scenario
     >>> deadline(load_scenario("experiment"), PlantIOConfig(), 0.5)
-    0.025
+    0.05
     """
     if config.timeout is not None:
         return config.timeout
-    return sc.config.timing.T / 2 * time_scale
+    return sc.config.timing.T * time_scale
 
 
 def guarded_plant(
