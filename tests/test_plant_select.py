@@ -56,8 +56,8 @@ def test_bad_choices_name_the_option(kw: dict[str, str], field: str) -> None:
         plant_config(PlantIOConfig(), **kw)
 
 
-def test_default_deadline_is_half_T_in_wall_time_and_timeout_overrides() -> None:
-    assert deadline(SC, PlantIOConfig(), 0.25) == pytest.approx(0.0125)
+def test_default_deadline_is_T_in_wall_time_and_timeout_overrides() -> None:
+    assert deadline(SC, PlantIOConfig(), 0.25) == pytest.approx(0.025)
     assert deadline(SC, PlantIOConfig(timeout=0.3), 0.25) == 0.3
 
 
