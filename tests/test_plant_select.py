@@ -56,8 +56,8 @@ def test_bad_choices_name_the_option(kw: dict[str, str], field: str) -> None:
         plant_config(PlantIOConfig(), **kw)
 
 
-def test_default_deadline_is_half_T_in_wall_time_and_timeout_overrides() -> None:
-    assert deadline(SC, PlantIOConfig(), 0.25) == pytest.approx(0.0125)
+def test_default_deadline_is_T_in_wall_time_and_timeout_overrides() -> None:
+    assert deadline(SC, PlantIOConfig(), 0.25) == pytest.approx(0.025)
     assert deadline(SC, PlantIOConfig(timeout=0.3), 0.25) == 0.3
 
 
@@ -284,5 +284,5 @@ def test_opcua_builds_the_client_by_its_path_with_the_table_and_the_deadline(
     monkeypatch.setitem(sys.modules, "dualrate.runtime.opcua.client", client)
     cfg = plant_config(PlantIOConfig(fail_safe="zero"), plant_io="opcua", url="opc.tcp://h:4840")
     g = guarded_plant(SC, cfg, time_scale=0.5, mono=lambda: 0.0)
-    assert made == [(cfg, "output", 0.025)]
-    assert g.deadline == 0.025 and g.fail_safe == "zero" and g.runner is direct
+    assert made == [(cfg, "output", 0.05)]
+    assert g.deadline == 0.05 and g.fail_safe == "zero" and g.runner is direct
