@@ -30,7 +30,9 @@ def test_killing_the_twin_for_2_s_is_a_counted_fault_and_the_run_ends_with_exit_
     one entry line per counted fault and one exit line per ``leave`` of
     ``plant_fault_changes``, the last change being a ``leave``; the writes reach the new
     twin (its log has rows), and the first of them is the fail-safe 0."""
-    scale, duration = 0.5, 20.0
+    # 20 s of wall time: a loaded machine can take several seconds to start the new twin,
+    # and the reconnection's backoff reaches 2 s between attempts
+    scale, duration = 0.5, 40.0
     sc = load_scenario("experiment")
     tm = sc.config.timing
     n_periods = math.ceil(tm.steps(duration) / tm.steps_per_period)

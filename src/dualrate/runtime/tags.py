@@ -22,6 +22,7 @@ def tag(key: bytes, data: bytes) -> bytes:
     The hash states of the padded key are kept per key, so that each tag costs the two
     hashes of the message only (the value is ``hmac.digest(key, data, sha256)``'s).
 
+    >>> import hmac
     >>> tag(bytes(32), b"x") == hmac.digest(bytes(32), b"x", sha256)[:TAG_SIZE]
     True
     """

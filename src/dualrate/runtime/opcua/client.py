@@ -165,7 +165,7 @@ class OpcUaPlant:
         self._loop: asyncio.AbstractEventLoop | None = None
         self._client: Client | None = None
         self._told = False
-        self._pending: tuple[asyncio.Future[Any], float] | None = None
+        self._pending: list[tuple[asyncio.Future[Any], float]] = []  # writes, their deadlines
         self.events: list[tuple[float, float]] = []
 
     # -- connection ------------------------------------------------------------------------
@@ -214,12 +214,12 @@ class OpcUaPlant:
     def close(self) -> None:
         """Close the session and the connection; idempotent. It waits at most ``timeout``
         for the last write's answer, then twice ``CLOSE_TIMEOUT`` for the server."""
-        if self._pending is not None and self._loop is not None:
+        if self._pending and self._loop is not None:
             try:
                 self.flush()
             except PlantIOError:
                 pass  # closing anyway
-        self._pending = None
+        self._pending = []
         loop, client = self._loop, self._client
         self._loop = self._client = None
         atexit.unregister(self.close)
@@ -264,27 +264,31 @@ class OpcUaPlant:
         response.ResponseHeader.ServiceResult.check()
         return response.Results
 
-    async def _acknowledged(self) -> None:
-        """Wait for the last write's answer (until its own deadline); raise if refused."""
-        if self._pending is None:
-            return
-        future, deadline = self._pending
-        self._pending = None
-        try:
-            data = await asyncio.wait_for(future, max(0.0, deadline - time.monotonic()))
-            codes = self._results(self._protocol(), data, ua.WriteResponse)
-        except Exception as exc:
-            raise _fault(exc, "write (answered at the next request)", self.timeout) from None
-        _check(codes[0], f"write {self.config.u_node}")
+    async def _acknowledged(self, *, wait: bool) -> None:
+        """Check the answers of the writes sent so far: those that have come, and (``wait``)
+        the others, each until its own deadline; raise if one was refused, or is unanswered
+        past its deadline. Writes are not held up by the answers of the ones before."""
+        pending, self._pending = self._pending, []
+        for i, (future, deadline) in enumerate(pending):
+            if not (wait or future.done() or time.monotonic() >= deadline):
+                self._pending = pending[i:]  # answers come in order: the rest are later
+                return
+            try:
+                data = await asyncio.wait_for(future, max(0.0, deadline - time.monotonic()))
+                codes = self._results(self._protocol(), data, ua.WriteResponse)
+            except Exception as exc:
+                raise _fault(exc, "write (answered at a later request)", self.timeout) from None
+            _check(codes[0], f"write {self.config.u_node}")
 
     async def _read(self, request: Any) -> Any:
-        await self._acknowledged()
         protocol = self._protocol()
         data = await protocol._send_request(request, self.timeout)
+        # The server answers in order: every write sent before this read has its answer.
+        await self._acknowledged(wait=False)
         return self._results(protocol, data, ua.ReadResponse)
 
     async def _send_write(self, request: Any) -> asyncio.Future[Any]:
-        await self._acknowledged()
+        await self._acknowledged(wait=False)
         future: asyncio.Future[Any] = self._protocol()._send_request(request, self.timeout)
         return future
 
@@ -303,7 +307,8 @@ class OpcUaPlant:
     def read(self, now: float) -> tuple[float, tuple[float, ...]]:
         """Output (and the state, with ``measures="state"``), read now; ``now`` is unused.
 
-        It first waits for the answer to the last write, if it has not come yet."""
+        The answers to the writes sent before it have come with it (the server answers in
+        order); a refused one raises :class:`PlantIOError` here."""
         request = ua.ReadRequest()
         request.Parameters.NodesToRead = [
             ua.ReadValueId(NodeId=n, AttributeId=ua.AttributeIds.Value) for n in self._read_nodes
@@ -323,7 +328,9 @@ class OpcUaPlant:
 
         Returns once the request is on the wire: the action takes effect when the server
         handles it, and waiting for its answer would only delay the loop by the return
-        trip. The answer is checked by the next request (read or write) or :meth:`close`,
+        trip, nor for the answers to earlier writes (a write at a packet's arrival may come
+        just before a fast instant's). Answers are checked by the next requests (a read sees
+        them all) or :meth:`close`,
         which raise :class:`PlantIOError` for a refused or unanswered write."""
         request = ua.WriteRequest()
         value = ua.DataValue(ua.Variant(float(u), ua.VariantType.Double))
@@ -331,13 +338,13 @@ class OpcUaPlant:
             ua.WriteValue(NodeId=self._u, AttributeId=ua.AttributeIds.Value, Value=value)
         ]
         future = self._run(self._send_write(request), "write")
-        self._pending = (future, time.monotonic() + self.timeout)
+        self._pending.append((future, time.monotonic() + self.timeout))
         self.events.append((now, float(u)))
 
     def flush(self) -> None:
-        """Wait for the answer to the last write; :class:`PlantIOError` if it was refused."""
-        if self._pending is not None:
-            self._run(self._acknowledged(), "write")
+        """Wait for the answers to the writes sent; :class:`PlantIOError` if one was refused."""
+        if self._pending:
+            self._run(self._acknowledged(wait=True), "write")
 
 
 def _fault(exc: BaseException, what: str, timeout: float) -> PlantIOError:
