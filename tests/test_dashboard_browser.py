@@ -93,8 +93,8 @@ def shown(value: Any) -> str:
         return "yes" if value else "no"
     if value is None:
         return "-"
-    if isinstance(value, float) and not value.is_integer():
-        return f"{value:.3f}"
+    if isinstance(value, float):  # JavaScript has one number type: String(7.0) is "7"
+        return str(int(value)) if value.is_integer() else f"{value:.3f}"
     return str(value)
 
 
