@@ -122,8 +122,10 @@ def test_the_journal_writes_the_rows_at_once_and_the_fine_rows_in_a_long_wait(
     assert not journal.idle(0.001, False)  # too short a wait for the fine rows
     assert journal.idle(1.0, False) and journal.pending == 0
     link.run(until=3 * sc.config.timing.NT + 1e-6)  # periods 1, 2 closed, 3 begun
-    assert journal.idle(0.001, True) and journal.idle(0.001, True)  # rows, then fine rows
-    assert journal.pending == 1 and not journal.idle(0.001, True)
+    assert journal.idle(0.001, True)  # the rows
+    assert not journal.idle(0.001, True)  # two periods behind, but too short a wait
+    assert journal.idle(1.0, True)  # two behind: the fine rows without the packet
+    assert journal.pending == 1 and not journal.idle(1.0, True)
     journal.close(complete=False, reason="interrupted (SIGTERM)")
     assert len(_rows(tmp_path / "fine.csv")) == 3 * sc.config.timing.steps_per_period
 

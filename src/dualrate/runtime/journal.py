@@ -222,16 +222,20 @@ class LocalJournal:
         The log's and the trace's rows of a closed period are written at the first call (a
         few tens of microseconds). The fine rows (milliseconds) wait for a call without a
         packet awaited and with a wait of at least ``margin`` or 4 times their usual write
-        time; but once a second period has closed they are written at once.
+        time; once a second period has closed they no longer wait for the packet, but
+        still for such a wait (a write right before a deadline would make it late).
         """
         if rem <= 0:
             return False
         if self._rows_written < len(self._records):
             self.write_rows()
             return True
-        long_enough = not awaiting and rem >= max(self._margin, 4 * self._typical)
+        roomy = rem >= max(self._margin, 4 * self._typical)
+        long_enough = not awaiting and roomy
         t0 = self._clock()
-        if self.pending >= 2 or (self.pending == 1 and long_enough):
+        # Two periods behind (packets lost): no longer wait for a packet, but still for room
+        # before the next deadline, which the write must not make late.
+        if (self.pending >= 2 and roomy) or (self.pending == 1 and long_enough):
             self.write_next()
             dt = self._clock() - t0
             self._typical = dt if self._typical == 0 else 0.9 * self._typical + 0.1 * dt
