@@ -22,11 +22,11 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, TypeVar
 
 import numpy as np
 
@@ -38,6 +38,8 @@ from dualrate.summary import summarise
 
 NETWORKED = ("dd-np", "dd-p", "di-p")
 
+T = TypeVar("T")
+
 
 class ChildError(RuntimeError):
     """A child process failed; the message names it and quotes its last stderr line."""
@@ -47,7 +49,7 @@ class Interrupted(KeyboardInterrupt):
     """The experiment was stopped by ``signal`` (``"SIGINT"``, ``"SIGTERM"``); ``runs``
     are the runs that had finished."""
 
-    def __init__(self, signal: str, runs: dict[str, Run]) -> None:
+    def __init__(self, signal: str, runs: dict[str, Any]) -> None:
         super().__init__(signal)
         self.signal, self.runs = signal, runs
 
@@ -339,6 +341,29 @@ def _terminate_as_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, old)
 
 
+def run_each(
+    strategies: Sequence[str], one: Callable[[Children, str], T], progress: Any = None
+) -> dict[str, T]:
+    """``one(children, name)`` for nominal, then each of ``strategies``, in turn; each run's
+    children are stopped after it. A SIGINT or SIGTERM stops them all and raises
+    :class:`Interrupted` with the runs that had finished."""
+    runs: dict[str, T] = {}
+    children = Children()
+    with _terminate_as_interrupt():
+        try:
+            for name in ["nominal", *[s for s in strategies if s != "nominal"]]:
+                runs[name] = one(children, name)
+                children.stop_all()
+                if progress is not None:
+                    progress.update(1)
+        except KeyboardInterrupt as exc:
+            children.stop_all()
+            raise Interrupted(str(exc.args[0]) if exc.args else "SIGINT", runs) from None
+        finally:
+            children.stop_all()
+    return runs
+
+
 def run_experiment(
     strategies: Sequence[str],
     *,
@@ -357,32 +382,14 @@ def run_experiment(
     ``"sim"`` (the plant inside the local) or ``"opcua"`` (a twin per run). A SIGINT or
     SIGTERM raises :class:`Interrupted` with the runs that had finished."""
     out.mkdir(parents=True, exist_ok=True)
-    names = ["nominal", *[s for s in strategies if s != "nominal"]]
-    runs: dict[str, Run] = {}
-    children = Children()
-    with _terminate_as_interrupt():
-        try:
-            for name in names:
-                runs[name] = run_one(
-                    children,
-                    name,
-                    scenario=scenario,
-                    duration=duration,
-                    time_scale=time_scale,
-                    out=out,
-                    seed=seed,
-                    rt_priority=rt_priority,
-                    dashboard=dashboard,
-                    plant_io=plant_io,
-                )
-                children.stop_all()
-                if progress is not None:
-                    progress.update(1)
-        except KeyboardInterrupt as exc:
-            children.stop_all()
-            raise Interrupted(str(exc.args[0]) if exc.args else "SIGINT", runs) from None
-        finally:
-            children.stop_all()
+
+    def one(children: Children, name: str) -> Run:
+        return run_one(
+            children, name, scenario=scenario, duration=duration, time_scale=time_scale,
+            out=out, seed=seed, rt_priority=rt_priority, dashboard=dashboard, plant_io=plant_io,
+        )  # fmt: skip
+
+    runs = run_each(strategies, one, progress)
     sc = load_scenario(scenario)
     summary, results = summarise_runs(runs, sc.reference, sc.config.timing.NT)
     return {"plant_io": plant_io, **summary}, results

@@ -42,9 +42,9 @@ from dualrate.runtime.experiment import (
     Run,
     _last_line,
     _read_address,
-    _terminate_as_interrupt,
     figures,
     load_result,
+    run_each,
 )
 from dualrate.runtime.keys import write_key
 from dualrate.scenarios import Scenario, load_scenario
@@ -255,31 +255,24 @@ def run_axes_experiment(
     axes = tuple(axes_of(sc) if axes is None else axes)
     base = sc.seed if seed is None else seed
     out.mkdir(parents=True, exist_ok=True)
-    names = ["nominal", *[s for s in strategies if s != "nominal"]]
-    runs: dict[str, dict[str, Run]] = {}
-    children = Children()
-    with _terminate_as_interrupt():
-        try:
-            for name in names:
-                runs[name] = run_axes_one(
-                    children,
-                    name,
-                    scenario=scenario,
-                    axes=axes,
-                    duration=duration,
-                    time_scale=time_scale,
-                    out=out,
-                    seed=base,
-                    network=sc.axes_network,
-                    rt_priority=rt_priority,
-                    local_args=local_args,
-                    plant_io=plant_io,
-                )
-                children.stop_all()
-                if progress is not None:
-                    progress.update(1)
-        finally:
-            children.stop_all()
+
+    def one(children: Children, name: str) -> dict[str, Run]:
+        return run_axes_one(
+            children,
+            name,
+            scenario=scenario,
+            axes=axes,
+            duration=duration,
+            time_scale=time_scale,
+            out=out,
+            seed=base,
+            network=sc.axes_network,
+            rt_priority=rt_priority,
+            local_args=local_args,
+            plant_io=plant_io,
+        )
+
+    runs = run_each(strategies, one, progress)
     summary, results = summarise_axes(runs, sc, axes)
     summary.update(
         plant_io=plant_io,
