@@ -1,5 +1,5 @@
 """Bounded work: a Monte Carlo or a sweep whose results would not fit in memory is refused
-before it starts, with the estimate; a long one prints its ETA first."""
+before it starts, with the estimate; a long one tells its ETA from its first chunk."""
 
 from __future__ import annotations
 
@@ -68,13 +68,37 @@ def test_the_eta_counts_whole_chunks_per_process() -> None:
     assert cost.eta(runs=50, chunk=100, workers=2) == 1.0 + 0.5
 
 
-def test_the_eta_is_printed_before_the_runs_start(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_the_eta_is_told_once_from_the_first_chunk(
+    tmp_path: Path,
+    capfd: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    workers: str,
 ) -> None:
+    """In this process or, with workers, by the worker of the first chunk (its stderr)."""
     import dualrate.commands.montecarlo as mc
 
     monkeypatch.setattr(mc, "ETA_FROM", 10)
-    argv = ["montecarlo", "--runs", "20", "--duration", "1", "--workers", "1"]
-    assert main([*argv, "--out", str(tmp_path)]) == 0
-    err = capsys.readouterr().err
-    assert "dualrate montecarlo: 20 runs, results about 0.00432 MB; ETA about" in err
+    argv = ["montecarlo", "--runs", "20", "--duration", "3", "--chunk", "10"]
+    assert main([*argv, "--workers", workers, "--out", str(tmp_path)]) == 0
+    err = capfd.readouterr().err
+    line = "dualrate montecarlo: 20 runs, results about 0.00432 MB; ETA about "
+    assert err.count(line) == 1
+    assert f"on {workers} process(es) (from the first chunk: " in err
+
+
+def test_the_first_chunk_eta_extrapolates_its_periods(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Period 1 ends at 0.3 s (0.1 s a period after 0.2 s of set-up), period 10 at 1.2 s:
+    a chunk of 100 periods takes 0.2 + 100 * 0.1 s; 3 chunks on 2 processes, 2 rounds."""
+    from dualrate.simulate import budget
+
+    clock = iter([0.0, 0.3, 1.2])  # start, period 1, period 10: the clock is read there
+    monkeypatch.setattr(budget.time, "perf_counter", lambda: next(clock))
+    told: list[str] = []
+    monkeypatch.setattr(budget, "print", lambda line, **kw: told.append(line), raising=False)
+    eta = budget.FirstChunkEta("x", runs=250, n_periods=100, chunk=100, workers=2)
+    eta.start()
+    for _ in range(12):
+        eta(1.0)
+    assert told == [eta.line(fixed=0.2, per_period=0.1)]
+    assert "ETA about 20 s on 2 process(es) (from the first chunk: 102 ms a run)" in told[0]

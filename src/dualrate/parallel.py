@@ -16,7 +16,8 @@ thread pools with threadpoolctl, so that ``W`` workers use ``W`` cores and not `
 the BLAS threads. One worker, or one task, runs in this process under the same limit.
 
 The local pool outlives a call: the next :func:`run_tasks` reuses its workers, and
-:func:`start_workers` starts them ahead, while this process does its own preparation.
+:func:`start_workers` starts them ahead, on a thread of this process, while this process
+does its own preparation (the fork server imports the engine meanwhile, on another core).
 
 Examples
 --------
@@ -31,6 +32,7 @@ import atexit
 import itertools
 import multiprocessing
 import os
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any, TypeVar
@@ -50,6 +52,10 @@ _POOL_SIZE = 0
 _SERVER_STARTED = False
 _CALLS = itertools.count()
 _WORKER_CPU = 0.0
+_STARTING: threading.Thread | None = None
+"""The thread of :func:`start_workers` still starting the workers, if any."""
+_START_ERROR: list[BaseException] = []
+"""What that thread raised, raised again by the next call that waits for it."""
 
 # In a worker:
 _LIMITS: Any = None
@@ -69,14 +75,46 @@ def worker_cpu_s() -> float:
 
 
 def start_workers(workers: int, preload: Sequence[str] = ()) -> None:
-    """Start ``workers`` local processes now, with the ``preload`` modules imported.
+    """Start ``workers`` local processes, with the ``preload`` modules imported, and return
+    at once.
 
     The modules are imported by the fork server if this call starts it, else by each
-    worker. A later :func:`run_tasks` with as many workers finds them ready.
+    worker. The fork server is started here; the workers are forked on a thread, which
+    waits for the server's imports, so that this process goes on meanwhile. A later
+    :func:`run_tasks` with as many workers waits for that thread and finds them ready.
     """
+    global _STARTING
+    _join_start()
+    old = _POOL
     pool = _pool(workers, tuple(preload))
-    for _ in range(workers):
-        pool.submit(_preload, tuple(preload))
+    if pool is old:  # running already
+        return
+
+    def fork() -> None:
+        try:
+            # Every worker now: a submit forks one only when no worker is idle, and the
+            # first worker may be idle again before the next submit (a new pool has not
+            # started its manager thread, which _launch_processes requires).
+            launch = getattr(pool, "_launch_processes", None)
+            if launch is not None:
+                launch()
+            for _ in range(workers):
+                pool.submit(_preload, tuple(preload))
+        except BaseException as exc:  # raised again by _join_start, on the caller's thread
+            _START_ERROR.append(exc)
+
+    _STARTING = threading.Thread(target=fork, name="dualrate-start-workers", daemon=True)
+    _STARTING.start()
+
+
+def _join_start() -> None:
+    """Wait for the workers :func:`start_workers` is forking."""
+    global _STARTING
+    if _STARTING is not None:
+        _STARTING.join()
+        _STARTING = None
+    if _START_ERROR:
+        raise _START_ERROR.pop()
 
 
 def _preload(modules: tuple[str, ...]) -> None:
@@ -114,6 +152,7 @@ def _pool(workers: int, preload: tuple[str, ...] = ()) -> ProcessPoolExecutor:
     """The local pool, with exactly ``workers`` processes (the previous one if it has)."""
     global _POOL, _POOL_SIZE
     if _POOL is not None and _POOL_SIZE != workers:
+        _join_start()
         _shutdown()
     if _POOL is None:
         from concurrent.futures import ProcessPoolExecutor
@@ -152,6 +191,7 @@ def _context(preload: tuple[str, ...]) -> multiprocessing.context.BaseContext:
 @atexit.register
 def _shutdown() -> None:
     global _POOL
+    _join_start()
     if _POOL is not None:
         _POOL.shutdown(wait=True, cancel_futures=True)
         _POOL = None
@@ -241,6 +281,7 @@ def _on_processes(
 
     futures: dict[Future[tuple[Any, float]], int] = {}
     try:
+        _join_start()
         pool = _pool(workers)
         futures = {pool.submit(_task, *w): i for i, w in enumerate(wrapped)}
         for fut in as_completed(futures):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -19,6 +19,7 @@ from dualrate.outputs import check_folder
 
 if TYPE_CHECKING:  # the engine is imported by run(), so that --help stays fast
     from dualrate.scenarios import Scenario
+    from dualrate.simulate.budget import FirstChunkEta
 
 
 def register(sub: Any) -> None:
@@ -74,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     dur = opt.duration(args, sc)
     names = opt.strategies(args)
     seed = sc.seed if args.seed is None else args.seed
-    print_eta(sc, names, dur, seed, args.runs, args.chunk, min(workers, tasks))
+    watch = first_chunk_eta(sc, names, dur, args.runs, args.chunk, min(workers, tasks))
     with tqdm(total=args.runs, desc="montecarlo", unit="run", bar_format=_BAR, disable=None) as bar:
         stats, perf = timed_montecarlo(
             sc.system(),
@@ -87,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
             progress=bar.update,
             workers=workers,
             dask=args.dask,
+            watch=watch,
         )
         bar.n = args.runs  # the per-period shares are floats
         bar.refresh()
@@ -113,23 +115,21 @@ ETA_FROM = 10_000
 """Runs from which a probe times the runs and the ETA is printed before they start."""
 
 
-def print_eta(
-    sc: Scenario, names: list[str], duration: float, seed: int, runs: int, chunk: int, workers: int
-) -> None:
-    """With :data:`ETA_FROM` runs or more: the memory and the time the runs will take, from a
-    probe of a few chunks (stderr)."""
-    from dualrate.simulate.budget import format_duration, probe, result_bytes
+def first_chunk_eta(
+    sc: Scenario, names: list[str], duration: float, runs: int, chunk: int, workers: int
+) -> FirstChunkEta | None:
+    """With :data:`ETA_FROM` runs or more: the watcher that tells the memory the results take
+    and the ETA (stderr), from the first chunk's first periods as it runs. It costs nothing;
+    a probe beforehand cost a tenth of the runs' time."""
+    from dualrate.simulate.budget import FirstChunkEta, result_bytes
 
     if runs < ETA_FROM:
-        return
-    cost = probe(sc.system(), sc.network, names, duration=duration, seed=seed)
-    print(
-        f"dualrate montecarlo: {runs} runs, results about {result_bytes(runs, names) / 1e6:.3g} "
-        f"MB; ETA about {format_duration(cost.eta(runs, chunk, workers))} on {workers} "
-        f"process(es) (a probe: {cost.per_run * 1e3:.3g} ms a run)",
-        file=sys.stderr,
-        flush=True,
-    )
+        return None
+    tm = sc.config.timing
+    mb = result_bytes(runs, names) / 1e6
+    text = f"dualrate montecarlo: {runs} runs, results about {mb:.3g} MB"
+    n_periods = math.ceil(tm.steps(duration) / tm.steps_per_period)
+    return FirstChunkEta(text, runs=runs, n_periods=n_periods, chunk=chunk, workers=workers)
 
 
 def format_stats(stats: dict[str, Any]) -> str:

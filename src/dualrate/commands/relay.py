@@ -214,7 +214,7 @@ def run(args: argparse.Namespace) -> int:
 
     sched = enter_realtime(args.rt_priority) if args.rt_priority else "normal"
     periodic = PeriodicStats(
-        args.stats, lambda: dict(relay.stats(), scheduler=sched), [] if log is None else [log]
+        args.stats, lambda: {**relay.stats(), "scheduler": sched}, [] if log is None else [log]
     )
     # No planned end: a signal (or --duration) is how a relay ends, and its stats complete.
     reason = "error"
@@ -222,7 +222,7 @@ def run(args: argparse.Namespace) -> int:
         relay.run(args.duration, tick=periodic.tick)
         reason = "stopped (--duration)" if stopped_by is None else f"stopped ({stopped_by.name})"
     finally:
-        stats = dict(relay.stats(), scheduler=sched)
+        stats: dict[str, Any] = {**relay.stats(), "scheduler": sched}
         try:
             periodic.close(complete=reason != "error", reason=reason)
         finally:

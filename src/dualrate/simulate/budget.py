@@ -8,7 +8,8 @@ taken (the concatenation of a chunk and the copies of the percentiles). With eve
 (four simulated) that is 216 B a run, as measured on a growing run (about 210 B a run).
 :func:`check_memory` refuses, before any run, a number of runs whose results would not fit
 in the memory the machine has available; :func:`probe` times a few chunks of runs for the
-ETA (:class:`RunCost`).
+ETA (:class:`RunCost`), and :class:`FirstChunkEta` tells it from the first chunk's own
+periods as they run, at no cost.
 
 Examples
 --------
@@ -26,6 +27,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -153,6 +155,56 @@ def probe(
     t2 = timed(n2)
     per_run = max(0.0, (t2 - t1) / (n2 - n1))
     return RunCost(fixed=max(0.0, t1 - per_run * n1), per_run=per_run)
+
+
+class FirstChunkEta:
+    """The ETA of a Monte Carlo told once from its first chunk's first periods, on stderr,
+    by the process that runs the chunk (this one, or a worker: it is pickled with the task).
+
+    :meth:`start` is called as the chunk starts, then the instance as each of its periods
+    ends (as a ``progress`` callback). After ``after`` periods the chunk's time is
+    extrapolated, ``fixed + n_periods * per_period`` (``fixed``: drawing the realisation
+    and building the engine, before the first period), and multiplied by the rounds of
+    chunks each process runs.
+
+    >>> eta = FirstChunkEta("100 runs", runs=100, n_periods=50, chunk=50, workers=1)
+    >>> eta.line(fixed=0.5, per_period=0.01)
+    '100 runs; ETA about 2 s on 1 process(es) (from the first chunk: 20 ms a run)'
+    """
+
+    def __init__(
+        self, text: str, *, runs: int, n_periods: int, chunk: int, workers: int, after: int = 10
+    ) -> None:
+        self.text, self.runs, self.n_periods, self.after = text, runs, n_periods, after
+        self.chunk, self.workers = min(chunk, runs), workers
+        tasks = -(-runs // chunk)
+        self.rounds = -(-tasks // workers)
+        self._t0 = self._t1 = 0.0
+        self._k = -1
+
+    def start(self) -> None:
+        """The chunk starts (before its realisation is drawn)."""
+        self._t0, self._k = time.perf_counter(), 0
+
+    def __call__(self, share: float) -> None:
+        if self._k < 0:
+            return
+        self._k += 1
+        if self._k == 1:
+            self._t1 = time.perf_counter()
+        elif self._k == min(self.after, self.n_periods):
+            per_period = (time.perf_counter() - self._t1) / (self._k - 1)
+            fixed = max(0.0, self._t1 - self._t0 - per_period)
+            print(self.line(fixed, per_period), file=sys.stderr, flush=True)
+            self._k = -1
+
+    def line(self, fixed: float, per_period: float) -> str:
+        chunk_s = fixed + self.n_periods * per_period
+        return (
+            f"{self.text}; ETA about {format_duration(self.rounds * chunk_s)} on "
+            f"{self.workers} process(es) (from the first chunk: "
+            f"{chunk_s / self.chunk * 1e3:.3g} ms a run)"
+        )
 
 
 def format_duration(seconds: float) -> str:

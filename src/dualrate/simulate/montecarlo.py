@@ -25,7 +25,7 @@ import resource
 import sys
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,6 +33,9 @@ from dualrate.network.model import NetworkModel
 from dualrate.parallel import run_tasks, worker_cpu_s
 from dualrate.simulate.batch import BatchResult, realise_batch, simulate_batch
 from dualrate.system import System
+
+if TYPE_CHECKING:
+    from dualrate.simulate.budget import FirstChunkEta
 
 STATS = ("p5", "p25", "p50", "p75", "p95", "mean")
 METRICS = ("J1", "J2", "E", "O")
@@ -68,6 +71,7 @@ def simulate_runs(
     progress: Callable[[float], None] | None = None,
     workers: int = 1,
     dask: str | None = None,
+    watch: FirstChunkEta | None = None,
 ) -> BatchResult:
     """Per-run indexes of ``runs`` realisations, drawn and simulated ``chunk`` at a time.
 
@@ -77,7 +81,8 @@ def simulate_runs(
     ``progress`` is called as the runs go with the share of runs finished (floats that add
     up to ``runs``). The chunks are the tasks of :func:`dualrate.parallel.run_tasks` on
     ``workers`` processes (or on Dask at ``dask``); the runs are cut into chunks the same
-    way whatever ``workers``, so the result does not depend on it.
+    way whatever ``workers``, so the result does not depend on it. ``watch`` is told of
+    the first chunk's start and periods, in the process that runs it.
     """
     if runs < 1:
         raise ValueError("runs: must be positive")
@@ -89,15 +94,19 @@ def simulate_runs(
     ]
     out = BatchResult()
     if (workers == 1 or len(tasks) == 1) and dask is None:
-        for task in tasks:  # in this process, with progress as each period ends
-            out.extend(_simulate_chunk(*task, progress=progress))
+        for i, task in enumerate(tasks):  # in this process, with progress as each period ends
+            both = progress if i or watch is None else _Both(progress, watch)
+            out.extend(_simulate_chunk(*task, progress=both, watch=watch if i == 0 else None))
         return out
+    work: list[tuple[Any, ...]] = list(tasks)
+    if watch is not None:  # its progress too, in the worker
+        work[0] = (*tasks[0], watch, watch)
 
     def done(i: int) -> None:
         if progress is not None:
             progress(float(tasks[i][4] - tasks[i][3]))
 
-    for res in run_tasks(_simulate_chunk, tasks, workers=workers, dask=dask, done=done):
+    for res in run_tasks(_simulate_chunk, work, workers=workers, dask=dask, done=done):
         out.extend(res)
     return out
 
@@ -111,13 +120,27 @@ def _simulate_chunk(
     n_periods: int,
     duration: float,
     progress: Callable[[float], None] | None = None,
+    watch: FirstChunkEta | None = None,
 ) -> BatchResult:
     """Runs ``first .. stop - 1`` (their seeds) of :func:`simulate_runs`: one task."""
+    if watch is not None:
+        watch.start()
     seeds = list(range(first, stop))
     real = realise_batch(network, n_periods, seeds, system.config.timing.t, sensor=system.sensor)
     return simulate_batch(
         system, strategies, real, duration=duration, chunk=stop - first, progress=progress
     )
+
+
+class _Both:
+    """Two progress callbacks as one."""
+
+    def __init__(self, *calls: Callable[[float], None] | None) -> None:
+        self.calls = [c for c in calls if c is not None]
+
+    def __call__(self, share: float) -> None:
+        for c in self.calls:
+            c(share)
 
 
 def summarise_runs(res: BatchResult, runs: int) -> dict[str, Any]:
