@@ -17,8 +17,7 @@ import dualrate
 
 ROOT = Path(dualrate.__file__).parent
 MAX_LINES = 400
-OVER_ON_OTHER_BRANCHES = {
-}
+OVER_ON_OTHER_BRANCHES = {}
 """Modules known to be too long whose fix is under way elsewhere; strict: remove when fixed."""
 
 

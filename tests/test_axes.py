@@ -94,7 +94,7 @@ def test_one_remote_answers_each_axis_with_its_own_reference() -> None:
 
     def answer(remote: RemoteSession, plant_id: int) -> tuple[float, ...]:
         remote.receive_datagram(measurement(plant_id, 5, 0.01), ("l", plant_id), now=1.0)
-        (data, _), = remote.datagrams_to_send(1.0)
+        ((data, _),) = remote.datagrams_to_send(1.0)
         return P.decode(data, None).u_pi
 
     both = RemoteSession(sc.system(), get("di-p"), None, wait_lr=0.08, session_id=1,

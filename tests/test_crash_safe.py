@@ -223,6 +223,27 @@ def test_an_experiment_interrupted_writes_the_summary_of_the_runs_that_finished(
     assert summary["nominal"]["E"] == 0.0
 
 
+@rt.realtime
+def test_a_two_axis_experiment_interrupted_writes_the_summary_of_the_runs_that_finished(
+    tmp_path: Path,
+) -> None:
+    out = tmp_path / "exp"
+    args = ["experiment", "--scenario", "lissajous", "--strategy", "di-p", "--duration", "60"]
+    with rt.Processes() as procs:
+        p = procs.start([*args, "--time-scale", "0.05", "--out", str(out), "--rt-priority", "0"])
+        done = [out / "nominal" / a / "local.json" for a in ("x", "y")]
+        rt.wait_for(lambda: all(f.exists() and json.loads(f.read_text())["complete"]
+                                for f in done), 120)  # fmt: skip
+        rt.wait_for(lambda: (out / "dd-np" / "x" / "log.csv").exists(), 60)  # the next run
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(60) == 130
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["complete"], summary["reason"]) == (False, "interrupted (SIGTERM)")
+    assert summary["axes"] == ["x", "y"] and summary["strategies"] == {}
+    assert summary["nominal"]["x"]["E"] == summary["nominal"]["y"]["E"] == 0.0
+    assert summary["nominal"]["path"]["E"] == 0.0
+
+
 # -- remote and relay: no planned end, their stats say how they stopped ------------------------
 
 

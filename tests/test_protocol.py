@@ -219,7 +219,7 @@ def test_the_direction_byte_is_checked_after_the_tag() -> None:
     raw[3] = 4  # the direction byte
     with pytest.raises(P.ProtocolError, match="tag"):
         P.decode(bytes(raw), KEY)
-    msg = bytes(raw[: -TAG_SIZE])
+    msg = bytes(raw[:-TAG_SIZE])
     with pytest.raises(P.ProtocolError, match="direction"):
         P.decode(msg + tag(KEY, msg), KEY)
 

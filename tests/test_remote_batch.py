@@ -37,9 +37,7 @@ def system(estimator: str) -> System:
     return sc.variant(estimator=estimator).system()
 
 
-def arrivals(
-    sys_: System, seed: int, strategy: str
-) -> list[tuple[float, bytes, Any, Measurement]]:
+def arrivals(sys_: System, seed: int, strategy: str) -> list[tuple[float, bytes, Any, Measurement]]:
     """Measurements of 1-6 plants over 4-12 periods, each lost with probability 0.3 and
     delayed by up to 1.5 times the waiting time, sorted by arrival; they carry the
     fingerprint of ``strategy``'s loop."""

@@ -47,6 +47,7 @@ def test_experiment_runs_both_axes_on_one_clock(tmp_path: Path) -> None:
     assert "(figure12.png)" in report and "(figure12-simulated.png)" in report
     summary = json.loads((out / "summary.json").read_text())
     assert summary["axes"] == ["x", "y"] and summary["axes_network"] == "shared"
+    assert (summary["complete"], summary["reason"]) == (True, "finished")
     rows = {"nominal": summary["nominal"], **summary["strategies"]}
     assert set(rows) == {"nominal", "dd-np", "di-p"}
     for name, entry in rows.items():

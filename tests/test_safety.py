@@ -63,7 +63,7 @@ def test_masquerade_without_the_key_is_refused() -> None:
     """A sender with another key (or a forged tag) cannot pass as the remote."""
     g = channel()
     assert refused(g, P.encode(ctrl(0), os.urandom(32))) == "tag"
-    forged = P.encode(ctrl(1), KEY)[: -TAG_SIZE] + os.urandom(TAG_SIZE)
+    forged = P.encode(ctrl(1), KEY)[:-TAG_SIZE] + os.urandom(TAG_SIZE)
     assert refused(g, forged) == "tag"
     assert g.stats.rejected == {"tag": 2}
 

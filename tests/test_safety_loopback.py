@@ -149,7 +149,7 @@ def junk_pool(n: int, plant_id: int, rng: Any) -> list[bytes]:
                 u_pi=(1.0, 1.0, 1.0, 1.0),
                 measured=True,
             )
-            out.append(P.encode(d, KEY_JUNK)[: -TAG_SIZE] + os.urandom(TAG_SIZE))
+            out.append(P.encode(d, KEY_JUNK)[:-TAG_SIZE] + os.urandom(TAG_SIZE))
     return out
 
 

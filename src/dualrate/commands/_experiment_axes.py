@@ -10,7 +10,6 @@ figures side by side and the per-axis table.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import sys
 from pathlib import Path
@@ -114,15 +113,32 @@ def draw(out: Path, sc: Any, results: dict[str, Any], duration: float, seed: int
 
 
 def run_axes(args: Any, sc: Any, strategies: list[str], prio: int) -> int:
-    """The two-axis experiment of the command's ``args``; the exit code."""
+    """The two-axis experiment of the command's ``args``; the exit code. Interrupted (SIGINT,
+    SIGTERM), it writes the summary of the runs that finished, ``"complete": false``, as
+    the one-axis experiment does."""
     from tqdm import tqdm
 
-    from dualrate.runtime.experiment import ChildError
-    from dualrate.runtime.experiment_axes import local_priority, run_axes_experiment
+    from dualrate.outputs import write_json
+    from dualrate.runtime.experiment import ChildError, Interrupted
+    from dualrate.runtime.experiment_axes import (
+        local_priority,
+        run_axes_experiment,
+        summarise_axes,
+    )
+    from dualrate.scenarios.axes import axes_of
 
     if args.dashboard is not None:
         raise InputError("--dashboard", "dashboard", "not with a two-axis scenario")
     out = Path(args.out)
+    facts = dict(
+        scenario=sc.name,
+        duration=args.duration,
+        time_scale=args.time_scale,
+        rt_priority=prio,
+        rt_priority_local=local_priority(prio),
+        metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the "
+        + ("twin's log of its writes" if args.plant_io == "opcua" else "locals' actuations"),
+    )
     with tqdm(total=1 + len(strategies), desc="experiment runs", file=sys.stderr) as bar:
         try:
             summary, results = run_axes_experiment(
@@ -139,16 +155,22 @@ def run_axes(args: Any, sc: Any, strategies: list[str], prio: int) -> int:
         except ChildError as exc:
             print(f"dualrate experiment: error: {exc}", file=sys.stderr)
             return 1
-    summary.update(
-        scenario=sc.name,
-        duration=args.duration,
-        time_scale=args.time_scale,
-        rt_priority=prio,
-        rt_priority_local=local_priority(prio),
-        metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the "
-        + ("twin's log of its writes" if args.plant_io == "opcua" else "locals' actuations"),
-    )
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        except Interrupted as exc:
+            # The runs that finished, marked incomplete; the one going on is left out.
+            axes = axes_of(sc)
+            part: dict[str, Any] = {"transport": "udp", "axes": list(axes), "strategies": {}}
+            if exc.runs:
+                part = summarise_axes(exc.runs, sc, axes)[0]
+            part.update(facts, complete=False, reason=f"interrupted ({exc.signal})")
+            write_json(out / "summary.json", part)
+            print(
+                f"dualrate experiment: interrupted ({exc.signal}); wrote {out}/summary.json "
+                f"of the {len(exc.runs)} runs that finished",
+                file=sys.stderr,
+            )
+            return 130
+    summary.update(facts, complete=True, reason="finished")
+    write_json(out / "summary.json", summary)
     seed = sc.seed if args.seed is None else args.seed
     draw(out, sc, results, args.duration, seed)
     table = format_axes_table(summary)
