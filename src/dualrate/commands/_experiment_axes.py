@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -116,10 +115,7 @@ def run_axes(args: Any, sc: Any, strategies: list[str], prio: int) -> int:
     """The two-axis experiment of the command's ``args``; the exit code. Interrupted (SIGINT,
     SIGTERM), it writes the summary of the runs that finished, ``"complete": false``, as
     the one-axis experiment does."""
-    from tqdm import tqdm
-
-    from dualrate.outputs import write_json
-    from dualrate.runtime.experiment import ChildError, Interrupted
+    from dualrate.commands.experiment import run_options, run_summarised
     from dualrate.runtime.experiment_axes import (
         local_priority,
         run_axes_experiment,
@@ -139,38 +135,18 @@ def run_axes(args: Any, sc: Any, strategies: list[str], prio: int) -> int:
         metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the "
         + ("twin's log of its writes" if args.plant_io == "opcua" else "locals' actuations"),
     )
-    with tqdm(total=1 + len(strategies), desc="experiment runs", file=sys.stderr) as bar:
-        try:
-            summary, results = run_axes_experiment(
-                strategies,
-                scenario=args.scenario,
-                duration=args.duration,
-                time_scale=args.time_scale,
-                out=out,
-                seed=args.seed,
-                rt_priority=prio,
-                progress=bar,
-                plant_io=args.plant_io,
-            )
-        except ChildError as exc:
-            print(f"dualrate experiment: error: {exc}", file=sys.stderr)
-            return 1
-        except Interrupted as exc:
-            # The runs that finished, marked incomplete; the one going on is left out.
-            axes = axes_of(sc)
-            part: dict[str, Any] = {"transport": "udp", "axes": list(axes), "strategies": {}}
-            if exc.runs:
-                part = summarise_axes(exc.runs, sc, axes)[0]
-            part.update(facts, complete=False, reason=f"interrupted ({exc.signal})")
-            write_json(out / "summary.json", part)
-            print(
-                f"dualrate experiment: interrupted ({exc.signal}); wrote {out}/summary.json "
-                f"of the {len(exc.runs)} runs that finished",
-                file=sys.stderr,
-            )
-            return 130
-    summary.update(facts, complete=True, reason="finished")
-    write_json(out / "summary.json", summary)
+    axes = axes_of(sc)
+    got = run_summarised(
+        lambda bar: run_axes_experiment(strategies, progress=bar, **run_options(args, out, prio)),
+        lambda runs: summarise_axes(runs, sc, axes)[0],
+        facts,
+        out,
+        1 + len(strategies),
+        lambda part: format_axes_table(part) if part.get("axes") else "",
+    )
+    if isinstance(got, int):
+        return got
+    summary, results = got
     seed = sc.seed if args.seed is None else args.seed
     draw(out, sc, results, args.duration, seed)
     table = format_axes_table(summary)

@@ -5,14 +5,17 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from dualrate.commands import _options as opt
 from dualrate.errors import InputError
 from dualrate.outputs import check_folder, write_json
 from dualrate.runtime.dashboard.options import add_dashboard_arguments, experiment_dashboard
 from dualrate.strategies import STRATEGIES
+
+R = TypeVar("R")
 
 
 def register(sub: Any) -> None:
@@ -98,15 +101,64 @@ def format_table(summary: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def run_options(args: argparse.Namespace, out: Path, prio: int) -> dict[str, Any]:
+    """The options of the command that both experiments' runs take."""
+    return dict(
+        scenario=args.scenario,
+        duration=args.duration,
+        time_scale=args.time_scale,
+        out=out,
+        seed=args.seed,
+        rt_priority=prio,
+        plant_io=args.plant_io,
+    )
+
+
+def run_summarised(
+    run: Callable[[Any], tuple[dict[str, Any], R]],
+    partial: Callable[[dict[str, Any]], dict[str, Any]],
+    facts: dict[str, Any],
+    out: Path,
+    total: int,
+    table: Callable[[dict[str, Any]], str],
+) -> tuple[dict[str, Any], R] | int:
+    """``run(bar)``'s summary and results, the summary (with ``facts``, ``"complete": true``)
+    written to ``out/summary.json``; or the exit code: 1 when a child failed, 130 when a
+    signal stopped the runs, after writing the summary of those that finished (``partial``
+    of them) with ``"complete": false`` and printing its ``table``. ``total``: the runs, for
+    the progress bar. The one-axis and the two-axis experiments both end this way."""
+    from tqdm import tqdm
+
+    from dualrate.runtime.experiment import ChildError, Interrupted
+
+    with tqdm(total=total, desc="experiment runs", file=sys.stderr) as bar:
+        try:
+            summary, results = run(bar)
+        except ChildError as exc:
+            print(f"dualrate experiment: error: {exc}", file=sys.stderr)
+            return 1
+        except Interrupted as exc:
+            # The runs that finished, marked incomplete; the one going on is left out.
+            part: dict[str, Any] = {"transport": "udp", "strategies": {}}
+            if exc.runs:
+                part = partial(exc.runs)
+            part.update(facts, complete=False, reason=f"interrupted ({exc.signal})")
+            write_json(out / "summary.json", part)
+            print(table(part))
+            print(
+                f"dualrate experiment: interrupted ({exc.signal}); wrote {out}/summary.json "
+                f"of the {len(exc.runs)} runs that finished",
+                file=sys.stderr,
+            )
+            return 130
+    summary.update(facts, complete=True, reason="finished")
+    write_json(out / "summary.json", summary)
+    return summary, results
+
+
 def run(args: argparse.Namespace) -> int:
     from dualrate.paper_values import TABLE4
-    from dualrate.runtime.experiment import (
-        NETWORKED,
-        ChildError,
-        Interrupted,
-        run_experiment,
-        summarise_runs,
-    )
+    from dualrate.runtime.experiment import NETWORKED, run_experiment, summarise_runs
     from dualrate.runtime.realtime import rt_priority_available
     from dualrate.scenarios import load_scenario
 
@@ -125,8 +177,6 @@ def run(args: argparse.Namespace) -> int:
 
         return run_axes(args, sc, strategies, prio)
     dashboard = experiment_dashboard(args.dashboard)
-    from tqdm import tqdm
-
     facts = dict(
         scenario=sc.name,
         duration=args.duration,
@@ -136,39 +186,19 @@ def run(args: argparse.Namespace) -> int:
         metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the "
         + ("twin's log of its writes" if args.plant_io == "opcua" else "local's actuations"),
     )
-    with tqdm(total=1 + len(strategies), desc="experiment runs", file=sys.stderr) as bar:
-        try:
-            summary, results = run_experiment(
-                strategies,
-                scenario=args.scenario,
-                duration=args.duration,
-                time_scale=args.time_scale,
-                out=out,
-                seed=args.seed,
-                rt_priority=prio,
-                progress=bar,
-                dashboard=dashboard,
-                plant_io=args.plant_io,
-            )
-        except ChildError as exc:
-            print(f"dualrate experiment: error: {exc}", file=sys.stderr)
-            return 1
-        except Interrupted as exc:
-            # The runs that finished, marked incomplete; the one going on is left out.
-            part: dict[str, Any] = {"transport": "udp", "strategies": {}}
-            if exc.runs:
-                part = summarise_runs(exc.runs, sc.reference, sc.config.timing.NT)[0]
-            part.update(facts, complete=False, reason=f"interrupted ({exc.signal})")
-            write_json(out / "summary.json", part)
-            print(format_table(part))
-            print(
-                f"dualrate experiment: interrupted ({exc.signal}); wrote {out}/summary.json "
-                f"of the {len(exc.runs)} runs that finished",
-                file=sys.stderr,
-            )
-            return 130
-    summary.update(facts, complete=True, reason="finished")
-    write_json(out / "summary.json", summary)
+    got = run_summarised(
+        lambda bar: run_experiment(
+            strategies, progress=bar, dashboard=dashboard, **run_options(args, out, prio)
+        ),
+        lambda runs: summarise_runs(runs, sc.reference, sc.config.timing.NT)[0],
+        facts,
+        out,
+        1 + len(strategies),
+        format_table,
+    )
+    if isinstance(got, int):
+        return got
+    summary, results = got
     from dualrate.plotting import plot_responses
 
     nom = {"nominal": results["nominal"]}
