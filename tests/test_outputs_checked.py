@@ -176,19 +176,21 @@ def test_checking_an_existing_output_file_keeps_its_content(tmp_path: Path) -> N
 def test_a_write_that_fails_later_is_one_line_naming_the_path(
     tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """The output was writable when checked, and the disk is full at write time."""
+    """The output was writable when checked, and the disk is full at write time (the
+    atomic write's fsync of its temporary file fails); the line names the output."""
     out = tmp_path / "mc"
 
-    def full(self: Path, *args: object, **kwargs: object) -> int:
-        raise OSError(28, "No space left on device", str(self))
+    def full(fd: int) -> None:
+        raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(Path, "write_text", full)
+    monkeypatch.setattr(os, "fsync", full)
     code = main(["montecarlo", "--runs", "2", "--duration", "1", "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2 and "Traceback" not in err
     assert err.strip().splitlines() == [
         f"dualrate montecarlo: error: {out / 'montecarlo.json'}: No space left on device"
     ]
+    assert sorted(p.name for p in out.iterdir()) == []  # no temporary file left behind
 
 
 def test_the_stats_are_replaced_atomically(tmp_path: Path) -> None:

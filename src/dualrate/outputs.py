@@ -125,9 +125,13 @@ def write_json(path: str | Path, doc: Any) -> None:
 
 def write_atomic(path: str | Path, text: str) -> None:
     """``text`` to ``path`` atomically: a temporary file in the same folder, fsync, then
-    :func:`os.replace` (a reader sees the old content or the new, never a part)."""
+    :func:`os.replace` (a reader sees the old content or the new, never a part). An
+    :class:`OSError` names ``path``, not the temporary file."""
     p = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent)
+    except OSError as exc:
+        raise OSError(exc.errno, exc.strerror, str(p)) from None
     try:
         os.fchmod(fd, 0o666 & ~_umask())  # as open() would have made it, not mkstemp's 0600
         with os.fdopen(fd, "w") as f:
@@ -135,9 +139,11 @@ def write_atomic(path: str | Path, text: str) -> None:
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, p)
-    except BaseException:
+    except BaseException as exc:
         try:
             os.remove(tmp)
         except OSError:
             pass
+        if isinstance(exc, OSError):
+            raise OSError(exc.errno, exc.strerror, str(p)) from None
         raise

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from dualrate.errors import InputError
+from dualrate.outputs import write_atomic
 
 
 def _f(v: Any, w: int, p: int) -> str:
@@ -86,7 +87,7 @@ def write_report(path: Path, summary: dict[str, Any], table: str) -> None:
             "",
         ]
     )
-    path.write_text(text)
+    write_atomic(path, text)
 
 
 def draw(out: Path, sc: Any, results: dict[str, Any], duration: float, seed: int) -> None:

@@ -9,13 +9,12 @@ Writes DIR/montecarlo.json with the 5/25/50/75/95 percentiles and the mean.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from dualrate.commands import _options as opt
-from dualrate.outputs import check_folder
+from dualrate.outputs import check_folder, write_json
 
 if TYPE_CHECKING:  # the engine is imported by run(), so that --help stays fast
     from dualrate.scenarios import Scenario
@@ -101,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
         "strategies": [n for n in stats if n != "runs"],
         **perf,
     }
-    (out / "montecarlo.json").write_text(json.dumps(doc, indent=2) + "\n")
+    write_json(out / "montecarlo.json", doc)
     print(format_stats(stats))
     print(
         f"{perf['basic_steps']:.3g} basic steps in {perf['wall_s']:.2f} s "

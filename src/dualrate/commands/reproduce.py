@@ -9,7 +9,6 @@ scenario's encoder).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -17,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from dualrate.commands import _options as opt
-from dualrate.outputs import check_folder
+from dualrate.outputs import check_folder, write_atomic, write_json
 
 OUTPUTS = (
     *("table1.json", "table2.json", "table3.json", "beyond.json", "sensing.json", "report.md"),
@@ -156,13 +155,13 @@ def run(args: argparse.Namespace) -> int:
         sens_sc = load_scenario(args.sensing_scenario)
         sens = sensing.sensing_study(sens_sc, args.sensing_seeds, workers=args.workers)
         figures.close(sensing.velocity_figure(sens_sc, out / "figure-velocity.png"))
-        (out / "sensing.json").write_text(json.dumps(_clean(sens), indent=2) + "\n")
+        write_json(out / "sensing.json", _clean(sens))
         t0 = lap("sensing table", t0)
 
     t1_json = t1.to_json()
-    (out / "table1.json").write_text(json.dumps(t1_json, indent=2) + "\n")
-    (out / "table2.json").write_text(json.dumps(t2, indent=2) + "\n")
-    (out / "table3.json").write_text(json.dumps(t3, indent=2) + "\n")
+    write_json(out / "table1.json", t1_json)
+    write_json(out / "table2.json", t2)
+    write_json(out / "table3.json", t3)
     timings["total"] = time.perf_counter() - t_start
     beyond = {
         "table1_H": {"H": H1, **t1h.to_json()},
@@ -178,7 +177,7 @@ def run(args: argparse.Namespace) -> int:
         },
         "timings_s": timings,
     }
-    (out / "beyond.json").write_text(json.dumps(_clean(beyond), indent=2) + "\n")
+    write_json(out / "beyond.json", _clean(beyond))
     inp = report.ReportInputs(
         scenario=sc.name,
         seed=sc.seed,
@@ -205,7 +204,7 @@ def run(args: argparse.Namespace) -> int:
     md = report.markdown(inp)
     if sens is not None:
         md += "\n" + sensing.markdown(sens)
-    (out / "report.md").write_text(md)
+    write_atomic(out / "report.md", md)
     print(render.text_table1(t1_json))
     print()
     print(render.text_grid(t2, "E", "J3", "Table 2: accumulated error E_W and J3 of DI-P"))

@@ -10,14 +10,13 @@ with --seed S sees the sensor draws of `simulate --seed S`.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from dualrate.commands import _options as opt
 from dualrate.errors import InputError
-from dualrate.outputs import check_folder
+from dualrate.outputs import check_folder, write_json
 
 if TYPE_CHECKING:  # the engine is imported by run(), so that --help stays fast
     from dualrate.network.realisation import Realisation
@@ -105,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         results[name] = simulate(system, name, real, duration=dur)
         results[name].to_csv(out / f"{name}.csv")
     summary = summarise(results, system.reference)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out / "summary.json", summary)
     from dualrate.plotting import plot_responses
 
     plot_responses(
