@@ -102,3 +102,53 @@ def test_the_first_chunk_eta_extrapolates_its_periods(monkeypatch: pytest.Monkey
         eta(1.0)
     assert told == [eta.line(fixed=0.2, per_period=0.1)]
     assert "ETA about 20 s on 2 process(es) (from the first chunk: 102 ms a run)" in told[0]
+
+
+@pytest.mark.parametrize(
+    ("cgroup", "files", "room"),
+    [
+        ("0::/job\n", {"job/memory.max": "1000\n", "job/memory.current": "300\n"}, 700),
+        ("0::/job\n", {"job/memory.max": "max\n", "job/memory.current": "300\n"}, None),
+        (
+            "4:memory:/box\n0::/\n",
+            {
+                "memory/box/memory.limit_in_bytes": "5000",
+                "memory/box/memory.usage_in_bytes": "4000",
+            },
+            1000,
+        ),
+        (
+            "4:memory:/box\n",
+            {
+                "memory/box/memory.limit_in_bytes": "9223372036854771712",
+                "memory/box/memory.usage_in_bytes": "4000",
+            },
+            None,
+        ),
+        ("0::/job\n", {"job/memory.max": "100\n", "job/memory.current": "300\n"}, 0),
+        ("0::/gone\n", {}, None),
+    ],
+)
+def test_the_memory_cgroup_limits_the_memory_available(
+    tmp_path: Path, cgroup: str, files: dict[str, str], room: int | None
+) -> None:
+    """v2 and v1 limits, no limit, over the limit, no files."""
+    from dualrate.simulate.budget import cgroup_room
+
+    (tmp_path / "cgroup").write_text(cgroup)
+    for name, text in files.items():
+        f = tmp_path / "fs" / name
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_text(text)
+    assert cgroup_room(str(tmp_path / "cgroup"), str(tmp_path / "fs")) == room
+
+
+def test_the_memory_check_refuses_what_the_cgroup_has_no_room_for(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from dualrate.simulate import budget
+
+    monkeypatch.setattr(budget, "cgroup_room", lambda: 10_000)
+    assert budget.available_memory() == 10_000
+    with pytest.raises(InputError, match="more than the 10 kB available"):
+        check_memory(1000, ["di-p"])

@@ -199,25 +199,29 @@ def run(args: argparse.Namespace) -> int:
     if isinstance(got, int):
         return got
     summary, results = got
+    import matplotlib.pyplot as plt
+
     from dualrate.plotting import plot_responses
 
     nom = {"nominal": results["nominal"]}
     dd: dict[str, Any] = {k: results[k] for k in ("dd-np", "dd-p") if k in results}
     if dd:
         last = results[list(dd)[-1]]
-        plot_responses(
+        fig = plot_responses(
             {**nom, **dd},
             last.realisation,
             title=f"{sc.name} over UDP: nominal vs DD-NP vs DD-P (Figure 10 style)",
             path=out / "figure10.png",
         )
+        plt.close(fig)
     if "di-p" in results:
-        plot_responses(
+        fig = plot_responses(
             {**nom, "di-p": results["di-p"]},
             results["di-p"].realisation,
             title=f"{sc.name} over UDP: nominal vs DI-P (Figure 11 style)",
             path=out / "figure11.png",
         )
+        plt.close(fig)
     print(format_table(summary))
     print(f"wrote {out}/")
     return 0

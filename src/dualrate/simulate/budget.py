@@ -58,19 +58,74 @@ def result_bytes(runs: int, strategies: Sequence[str]) -> int:
 
 
 def available_memory() -> int | None:
-    """Bytes of memory available to a new allocation: ``MemAvailable`` of ``/proc/meminfo``,
-    else the free physical pages; ``None`` where neither is known."""
+    """Bytes of memory available to a new allocation: ``MemAvailable`` of ``/proc/meminfo``
+    (else the free physical pages), and no more than this process's memory cgroup has
+    left under its limit (:func:`cgroup_room`, as in a container); ``None`` where none of
+    them is known."""
+    have: int | None = None
     try:
         with open("/proc/meminfo") as f:
             for line in f:
                 if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
+                    have = int(line.split()[1]) * 1024
+                    break
     except (OSError, ValueError, IndexError):
         pass
+    if have is None:
+        try:
+            have = int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+        except (AttributeError, ValueError, OSError):
+            pass
+    room = cgroup_room()
+    if room is None:
+        return have
+    return room if have is None else min(have, room)
+
+
+def cgroup_room(proc_cgroup: str = "/proc/self/cgroup", root: str = "/sys/fs/cgroup") -> int | None:
+    """Bytes this process's memory cgroup has left under its limit (limit minus usage), or
+    ``None`` when it has no limit or none can be read. cgroup v2: ``memory.max`` and
+    ``memory.current`` of the ``0::`` path; v1: ``memory.limit_in_bytes`` and
+    ``memory.usage_in_bytes`` of the ``memory`` controller's path."""
     try:
-        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
-    except (AttributeError, ValueError, OSError):
+        with open(proc_cgroup) as f:
+            lines = [line.rstrip("\n").split(":", 2) for line in f]
+    except OSError:
         return None
+    places = []
+    for parts in lines:
+        if len(parts) != 3:
+            continue
+        _, controllers, path = parts
+        rel = path.lstrip("/")
+        if controllers == "":
+            places.append((os.path.join(root, rel), "memory.max", "memory.current"))
+        elif "memory" in controllers.split(","):
+            places.append(
+                (
+                    os.path.join(root, "memory", rel),
+                    "memory.limit_in_bytes",
+                    "memory.usage_in_bytes",
+                )
+            )
+    for folder, limit_file, usage_file in places:
+        try:
+            with open(os.path.join(folder, limit_file)) as f:
+                limit_text = f.read().strip()
+            with open(os.path.join(folder, usage_file)) as f:
+                usage = int(f.read().strip())
+        except (OSError, ValueError):
+            continue
+        if limit_text == "max":
+            continue
+        try:
+            limit = int(limit_text)
+        except ValueError:
+            continue
+        if limit >= 1 << 60:  # v1's "no limit": the largest page-aligned 64-bit number
+            continue
+        return max(0, limit - usage)
+    return None
 
 
 def _size(n: float) -> str:
