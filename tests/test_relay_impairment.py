@@ -157,6 +157,20 @@ def test_gilbert_elliott_links_are_capped_at_m(paper) -> None:  # type: ignore[n
     assert 0.3 < lost.mean() < 0.7
 
 
+def test_a_scenarios_gilbert_elliott_link_is_the_relays_by_default(paper) -> None:  # type: ignore[no-untyped-def]
+    import dataclasses
+
+    from dualrate.network.model import NetworkModel
+
+    ge = GilbertElliott(p=0.05, r=0.4, max_consecutive=3)
+    sc = dataclasses.replace(paper, network=NetworkModel(ge, paper.network.rl, paper.network.delay))
+    imps = link_impairments(sc)
+    assert imps["lr"].loss == ge and imps["rl"].loss == paper.network.rl
+    with pytest.raises(ValueError, match="^loss_model: the scenario's lr losses are not Bernoulli"):
+        link_impairments(sc, loss_model="bernoulli")
+    assert link_impairments(paper, loss_model="bernoulli")["lr"].loss == paper.network.lr
+
+
 def test_same_seed_same_decisions_other_seed_others(paper) -> None:  # type: ignore[no-untyped-def]
     imp = link_impairments(paper, duplicate=10, reorder=10, corrupt=10)["lr"]
     a = [d.record() for ds in drive(Impairer(imp, "lr", 1), 300) for d in ds]

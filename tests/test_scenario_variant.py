@@ -80,9 +80,10 @@ def test_bernoulli_keys_need_bernoulli_links() -> None:
     ge = PAPER.variant(lr=GilbertElliott(0.1, 0.4))
     with pytest.raises(ValueError, match="^p: the scenario's lr loss model is not Bernoulli"):
         ge.variant(p=0.2)
-    with pytest.raises(ValueError, match="^M: the scenario's lr loss model is not Bernoulli"):
-        ge.variant(M=4)
     assert ge.variant(p_rl=0.2).network.rl == Bernoulli(0.2, 3)  # the other link may change
+    # M recaps a Gilbert-Elliott link as it recaps a Bernoulli one
+    assert ge.variant(M=4).network.lr == GilbertElliott(0.1, 0.4, max_consecutive=4)
+    assert ge.variant(M=4).network.rl == Bernoulli(0.3, 4)
 
 
 def test_every_variant_key_is_documented_and_accepted() -> None:
@@ -189,3 +190,4 @@ def test_an_untruncated_law_has_no_max_in_its_table() -> None:
         "eta": 0.03,
         "phi": 0.02,
     }
+

@@ -58,3 +58,62 @@ def test_missing_file_and_bad_toml(tmp_path) -> None:
         load_scenario(tmp_path / "none.toml")
     with pytest.raises(InputError, match="toml"):
         load_scenario(write(tmp_path, "name = \n"))
+
+
+GE_LINK = '[network.lr]\nmodel = "gilbert-elliott"\np = 0.05\nr = 0.4\n'
+
+
+def test_a_link_may_be_a_gilbert_elliott_channel(tmp_path) -> None:
+    from dualrate.network.loss import Bernoulli, GilbertElliott
+
+    sc = load_scenario(write(tmp_path, PAPER.replace("[network.lr]\np = 0.3\n", GE_LINK, 1)))
+    assert sc.network.lr == GilbertElliott(p=0.05, r=0.4, h=0.0, k=1.0, max_consecutive=3)
+    assert sc.network.rl == Bernoulli(0.3, 3)
+
+
+@pytest.mark.parametrize(
+    ("link", "field"),
+    [
+        ('[network.lr]\nmodel = "gilbert-elliott"\nr = 0.4\n', "network.lr.p"),
+        ('[network.lr]\nmodel = "gilbert-elliott"\np = 1.5\nr = 0.4\n', "network.lr.p"),
+        ('[network.lr]\nmodel = "gilbert-elliott"\np = 0.0\nr = 0.0\n', "network.lr.r"),
+        ('[network.lr]\nmodel = "gilbert-elliott"\np = 0.1\nr = 0.4\nh = 0.0\nk = 0.0\n',
+         "network.lr.k"),
+        ('[network.lr]\nmodel = "gilbert-elliott"\np = 0.1\nr = 0.4\nq = 1\n', "network.lr.q"),
+        ('[network.lr]\nmodel = "markov"\np = 0.1\n', "network.lr.model"),
+    ],
+)  # fmt: skip
+def test_a_bad_gilbert_elliott_link_names_the_field(tmp_path, link: str, field: str) -> None:
+    with pytest.raises(InputError) as err:
+        load_scenario(write(tmp_path, PAPER.replace("[network.lr]\np = 0.3\n", link, 1)))
+    assert err.value.field == field
+
+
+def test_a_gilbert_elliott_scenario_is_written_and_read_back(tmp_path) -> None:
+    import tomllib
+
+    from dualrate.scenarios.writer import write_scenario
+
+    text = PAPER.replace("[network.lr]\np = 0.3\n", GE_LINK, 1)
+    sc = load_scenario(write(tmp_path, text))
+    back = write_scenario(tmp_path / "out.toml", sc, tomllib.loads(text))
+    assert back.network == sc.network
+
+
+def test_simulate_and_montecarlo_run_a_gilbert_elliott_scenario(tmp_path, capsys) -> None:
+    """The scalar simulator and the batch engine agree on the same draws."""
+    import json
+
+    from dualrate.cli import main
+
+    path = write(tmp_path, PAPER.replace("[network.lr]\np = 0.3\n", GE_LINK, 1))
+    common = ["--scenario", str(path), "--duration", "4"]
+    sim = ["simulate", *common, "--strategy", "all", "--seed", "7", "--out", str(tmp_path / "s")]
+    assert main(sim) == 0
+    one = json.loads((tmp_path / "s" / "summary.json").read_text())
+    mc = ["montecarlo", *common, "--strategy", "di-p", "--runs", "1", "--seed", "7"]
+    mc += ["--out", str(tmp_path / "m")]
+    assert main(mc) == 0
+    batch = json.loads((tmp_path / "m" / "montecarlo.json").read_text())
+    assert batch["di-p"]["E"]["p50"] == pytest.approx(one["di-p"]["E"], rel=1e-9, abs=1e-12)
+    assert one["dd-np"]["E"] > 0  # the channel lost packets

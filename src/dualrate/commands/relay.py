@@ -45,9 +45,11 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--loss-model",
-        choices=["bernoulli", "gilbert-elliott"],
-        default="bernoulli",
-        help="bernoulli: the scenario's per-link p, capped at M (default); gilbert-elliott: --ge",
+        choices=["scenario", "bernoulli", "gilbert-elliott"],
+        default="scenario",
+        help="scenario: each link's losses as the scenario has them, Bernoulli or "
+        "Gilbert-Elliott (default); bernoulli: the same, refused unless they are Bernoulli; "
+        "gilbert-elliott: the channel of --ge on both links",
     )
     p.add_argument(
         "--ge",
@@ -152,6 +154,7 @@ def _check_options(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from dualrate.network.loss import GilbertElliott
     from dualrate.runtime.impairment import DIRECTIONS, Impairment, link_impairments
     from dualrate.runtime.relay import Relay, parse_address
     from dualrate.runtime.syncer import PeriodicStats
@@ -204,7 +207,12 @@ def run(args: argparse.Namespace) -> int:
         relay.stop()
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    mode = "no impairment" if args.no_impairment else f"scenario {sc.name}, {args.loss_model}"
+    losses = args.loss_model
+    if losses == "scenario":  # what the links have: "bernoulli", or "gilbert-elliott"
+        kinds = {"gilbert-elliott" if isinstance(m, GilbertElliott) else "bernoulli"
+                 for m in (sc.network.lr, sc.network.rl)}  # fmt: skip
+        losses = "/".join(sorted(kinds))
+    mode = "no impairment" if args.no_impairment else f"scenario {sc.name}, {losses}"
     print(
         f"dualrate relay: listening on {relay.address[0]}:{relay.address[1]}, forwarding to "
         f"{remote[0]}:{remote[1]} ({mode}, seed {seed}, time scale {args.time_scale:g})",

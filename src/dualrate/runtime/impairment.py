@@ -42,7 +42,7 @@ import numpy as np
 from dualrate.network.delay import Constant
 from dualrate.network.delay.base import DelayLaw
 from dualrate.network.delay.scaled import Scaled
-from dualrate.network.loss import GilbertElliott
+from dualrate.network.loss import Bernoulli, GilbertElliott
 from dualrate.network.loss.base import LossModel
 
 DIRECTIONS = ("lr", "rl")
@@ -290,7 +290,7 @@ def link_impairments(
     scenario: Any,
     *,
     split: float = 0.5,
-    loss_model: str = "bernoulli",
+    loss_model: str = "scenario",
     ge: tuple[float, float, float, float] | None = None,
     duplicate: float = 0.0,
     reorder: float = 0.0,
@@ -308,7 +308,9 @@ def link_impairments(
         ``(1 - split) * tau``, each from an independent draw ``tau`` of the round-trip law.
         0.5 halves the law's shift, scale and maximum on each link.
     loss_model : str
-        ``"bernoulli"`` (the scenario's per-link ``p`` and cap) or ``"gilbert-elliott"``.
+        ``"scenario"`` (each link's loss model of the scenario, Bernoulli or
+        Gilbert-Elliott), ``"bernoulli"`` (the same, refused unless both are Bernoulli) or
+        ``"gilbert-elliott"`` (the channel of ``ge`` on both links).
     ge : tuple of float
         ``(p, r, h, k)`` of the Gilbert-Elliott channel on both links (required for it); the
         cap is each link's ``max_consecutive`` from the scenario.
@@ -331,14 +333,18 @@ def link_impairments(
     for d, base, share in (("lr", net.lr, split), ("rl", net.rl, 1 - split)):
         delay = Scaled(net.delay, share)
         loss: LossModel
-        if loss_model == "bernoulli":
+        if loss_model == "scenario":
+            loss = base
+        elif loss_model == "bernoulli":
+            if not isinstance(base, Bernoulli):
+                raise ValueError(f"loss_model: the scenario's {d} losses are not Bernoulli")
             loss = base
         elif loss_model == "gilbert-elliott":
             if ge is None:
                 raise ValueError("ge: the Gilbert-Elliott model needs p, r, h, k")
             loss = GilbertElliott(*ge, max_consecutive=getattr(base, "max_consecutive", None))
         else:
-            raise ValueError("loss_model: must be 'bernoulli' or 'gilbert-elliott'")
+            raise ValueError("loss_model: must be 'scenario', 'bernoulli' or 'gilbert-elliott'")
         gap = reorder_gap
         if gap is None:
             gap = nt + (delay.upper if math.isfinite(delay.upper) else 0.0)

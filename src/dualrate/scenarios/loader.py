@@ -19,7 +19,7 @@ from dualrate.controllers.schedule import ConstantSchedule, GainSchedule, Linear
 from dualrate.errors import InputError, read_text
 from dualrate.estimation import EstimatorConfig
 from dualrate.network.delay import Constant, DelayLaw, ShiftedExponential, ShiftedGamma, Uniform
-from dualrate.network.loss import Bernoulli
+from dualrate.network.loss import Bernoulli, GilbertElliott, LossModel
 from dualrate.network.model import NetworkModel
 from dualrate.plant import Plant
 from dualrate.references import FilteredSteps, Sinusoid
@@ -173,8 +173,11 @@ def parse(file: str, data: dict[str, Any]) -> Scenario:
             "or packets could be disordered",
         )
 
-    def loss(key: str) -> Bernoulli:
+    def loss(key: str) -> LossModel:
         s = ns.section(key)
+        model = s.string("model", "bernoulli", LOSS_MODELS)
+        if model == "gilbert-elliott":
+            return _gilbert_elliott(s, M)
         p = s.num("p", 0.0, nonneg=True)
         if p >= 1:
             raise s.error("p", "must be below 1")
@@ -344,3 +347,23 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     """
     doc, file = read_document(name_or_path)
     return parse(file, doc)
+
+
+LOSS_MODELS = ("bernoulli", "gilbert-elliott")
+"""The ``model`` of a ``[network.lr]`` or ``[network.rl]`` table."""
+
+
+def _gilbert_elliott(s: Section, M: int) -> GilbertElliott:
+    """A ``model = "gilbert-elliott"`` link: netem's ``gemodel`` probabilities ``p`` (good to
+    bad), ``r`` (bad to good), ``h`` (kept in the bad state, default 0) and ``k`` (kept in
+    the good state, default 1) as fractions, capped at ``max_consecutive`` (default: as a
+    Bernoulli link's)."""
+    values = {name: s.num(name, default) for name, default in (("p", None), ("r", None))}
+    values.update({name: s.num(name, default) for name, default in (("h", 0.0), ("k", 1.0))})
+    cap = s.opt_integer("max_consecutive", minimum=0)
+    s.done()
+    try:
+        return GilbertElliott(**values, max_consecutive=loss_cap(M) if cap is None else cap)
+    except ValueError as exc:
+        field, _, reason = str(exc).partition(": ")
+        raise s.error(field, reason) from None

@@ -6,8 +6,8 @@ design assistant and the command-line overrides all go through it. Each key chan
 a scenario file's key would (:data:`VARIANT_KEYS`); the rules that tie keys together are
 written here once:
 
-* ``M`` also caps the Bernoulli links at ``M`` losses in a row (the loader's default,
-  :func:`loss_cap`); ``M = 0`` leaves them uncapped;
+* ``M`` also caps the links (Bernoulli or Gilbert-Elliott) at ``M`` losses in a row (the
+  loader's default, :func:`loss_cap`); ``M = 0`` leaves them uncapped;
 * the packet horizon ``H`` (``M`` when not given) is at most :data:`MAX_HORIZON`, what a
   control packet of the UDP protocol can carry;
 * a change of ``eta`` or of the whole ``delay`` law moves ``tau_mode`` to the new law's
@@ -33,7 +33,7 @@ from typing import TYPE_CHECKING, Any
 from dualrate.config import ControllerConfig, Timing
 from dualrate.estimation import EstimatorConfig
 from dualrate.network.delay.base import DelayLaw
-from dualrate.network.loss import Bernoulli
+from dualrate.network.loss import Bernoulli, GilbertElliott
 from dualrate.network.loss.base import LossModel
 from dualrate.network.model import NetworkModel
 from dualrate.scenarios.keys import VARIANT_KEYS
@@ -196,6 +196,8 @@ def _loss(model: LossModel, link: str, changes: Mapping[str, Any]) -> LossModel:
     named = next((k for k in (key, "p", "M") if k in changes), None)
     if named is None:
         return model
+    if named == "M" and isinstance(model, GilbertElliott):  # the cap follows M, as Bernoulli's
+        return dataclasses.replace(model, max_consecutive=loss_cap(int(changes["M"])))
     if not isinstance(model, Bernoulli):
         raise ValueError(f"{named}: the scenario's {link} loss model is not Bernoulli")
     p = float(changes.get(key, changes.get("p", model.p)))

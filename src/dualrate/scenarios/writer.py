@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from dualrate.network.delay import DelayLaw
-from dualrate.network.loss import Bernoulli
+from dualrate.network.loss import Bernoulli, GilbertElliott
 from dualrate.network.loss.base import LossModel
 from dualrate.scenarios.loader import DELAY_LAWS, load_scenario
 from dualrate.scenarios.scenario import Scenario
@@ -56,10 +56,14 @@ def delay_table(law: DelayLaw) -> dict[str, Any]:
 
 
 def loss_table(model: LossModel) -> dict[str, Any]:
-    """The ``[network.lr]`` or ``[network.rl]`` table of a capped Bernoulli loss model."""
-    if not isinstance(model, Bernoulli) or model.max_consecutive is None:
-        raise ValueError("losses: a scenario file holds capped Bernoulli losses only")
-    return {"p": model.p, "max_consecutive": model.max_consecutive}
+    """The ``[network.lr]`` or ``[network.rl]`` table of a capped Bernoulli or
+    Gilbert-Elliott loss model."""
+    if isinstance(model, Bernoulli) and model.max_consecutive is not None:
+        return {"p": model.p, "max_consecutive": model.max_consecutive}
+    if isinstance(model, GilbertElliott) and model.max_consecutive is not None:
+        ge = {"p": model.p, "r": model.r, "h": model.h, "k": model.k}
+        return {"model": "gilbert-elliott", **ge, "max_consecutive": model.max_consecutive}
+    raise ValueError("losses: a scenario file holds capped Bernoulli or Gilbert-Elliott losses")
 
 
 def scenario_document(sc: Scenario, base: Mapping[str, Any]) -> dict[str, Any]:
