@@ -196,11 +196,19 @@ def scenario_doc(c: Chooser) -> dict[str, Any]:
                 plant["mismatch"][key] = c.num(f"mismatch.{key}", 0.0, 40.0)
     network: dict[str, Any] = {"delay": _delay(c, T, NT, t)}
     for link in ("lr", "rl"):
-        network[link] = {}
-        if _maybe(c, f"network.{link}.p"):
-            network[link]["p"] = c.num(f"network.{link}.p", 0.0, 0.8)
+        tab = network[link] = {}
+        _set(c, tab, "model", f"network.{link}.model", ("bernoulli", "gilbert-elliott"))
+        if tab.get("model") == "gilbert-elliott":
+            tab["p"] = c.num(f"network.{link}.ge.p", 0.0, 0.5)
+            tab["r"] = c.num(f"network.{link}.ge.r", 0.1, 1.0)
+            if _maybe(c, f"network.{link}.ge.h"):
+                tab["h"] = c.num(f"network.{link}.ge.h", 0.0, 1.0)
+            if _maybe(c, f"network.{link}.ge.k"):
+                tab["k"] = c.num(f"network.{link}.ge.k", 0.5, 1.0)
+        elif _maybe(c, f"network.{link}.p"):
+            tab["p"] = c.num(f"network.{link}.p", 0.0, 0.8)
         if _maybe(c, f"network.{link}.max_consecutive"):
-            network[link]["max_consecutive"] = c.integer(f"network.{link}.cap", 0, 8)
+            tab["max_consecutive"] = c.integer(f"network.{link}.cap", 0, 8)
     doc: dict[str, Any] = {"name": "generated", "duration": duration}
     if _maybe(c, "description"):
         doc["description"] = "a generated scenario"
@@ -241,7 +249,10 @@ class FloatOnlySchedule:
         return Kp * math.exp(-2.0 * tau), Td + 0.3 * tau * tau
 
 
-def _loss_model(c: Chooser, link: str, loaded: Bernoulli) -> LossModel:
+def _loss_model(c: Chooser, link: str, loaded: LossModel) -> LossModel:
+    """The file's link, or (for a Bernoulli one) a Gilbert-Elliott channel built here."""
+    if not isinstance(loaded, Bernoulli):
+        return loaded
     if c.pick(f"{link} loss model", ("bernoulli", "gilbert-elliott")) == "bernoulli":
         return loaded
     cap = c.integer(f"{link}.cap", 0, 8) if _maybe(c, f"{link}.cap") else None
@@ -309,7 +320,6 @@ def make_case(c: Chooser, doc: dict[str, Any]) -> Case:
             runs = [r.with_noise(sensor_noise(s, n)) for r, s in zip(runs, seeds, strict=True)]
         return Case(system, sc.network, seeds, BatchRealisation.stack(runs), sc.duration, False)
     lr, rl = sc.network.lr, sc.network.rl
-    assert isinstance(lr, Bernoulli) and isinstance(rl, Bernoulli)
     net = NetworkModel(_loss_model(c, "lr", lr), _loss_model(c, "rl", rl), sc.network.delay)
     real = realise_batch(net, n, seeds, tm.t, sensor=sc.sensor)
     return Case(system, net, seeds, real, sc.duration, True)
