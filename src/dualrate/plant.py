@@ -26,6 +26,7 @@ Examples
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
 from typing import TYPE_CHECKING, Literal
@@ -80,21 +81,19 @@ class Actuation:
         """Effective plant input for a commanded ``u`` (scalar or array)."""
         if isinstance(u, float | int):
             return self._scalar(float(u))
-        v = np.asarray(u, dtype=float)
-        dz = self.dead_zone or 0.0
-        if self.compensation and dz:
-            v = v + np.sign(v) * dz
-        # minimum/maximum: np.clip's values at a fraction of its call overhead
-        if self.saturation is not None:
-            v = np.minimum(np.maximum(v, -self.saturation), self.saturation)
-        if dz:
-            if self.dead_zone_model == "shift":  # v - sign(v) dz outside, v - v = 0 inside
-                v = v - np.minimum(np.maximum(v, -dz), dz)
-            else:
-                v = np.where(np.abs(v) <= dz, 0.0, v)
+        v = self.on_arrays()(u)
         if np.ndim(v) == 0:
             return float(v)
         return v
+
+    def on_arrays(self) -> Callable[[FloatArray], FloatArray]:
+        """The map of :meth:`__call__` on an array, as a function with the choices of this
+        actuation made once (the batch engine's and the remote's hot path: a call costs the
+        ufuncs only). Built once per actuation and remembered."""
+        fn = _ARRAY_MAPS.get(self)
+        if fn is None:
+            fn = _ARRAY_MAPS[self] = _array_map(self)
+        return fn
 
     def _scalar(self, v: float) -> float:
         """The same map as :meth:`__call__` on one float, without numpy (the hot path)."""
@@ -385,3 +384,31 @@ class Plant:
         num = np.asarray(self.num, dtype=float)
         den = np.asarray(self.den, dtype=float)
         return num / den[0], den / den[0]
+
+
+_ARRAY_MAPS: dict[Actuation, Callable[[FloatArray], FloatArray]] = {}
+""":meth:`Actuation.on_arrays` by actuation (kept out of the instance, which is pickled)."""
+
+
+def _array_map(a: Actuation) -> Callable[[FloatArray], FloatArray]:
+    dz = a.dead_zone or 0.0
+    sat = a.saturation
+    compensate = bool(a.compensation and dz)
+    shift = a.dead_zone_model == "shift"
+    minimum, maximum, sign, where, absolute = np.minimum, np.maximum, np.sign, np.where, np.abs
+
+    def effective(u: FloatArray) -> FloatArray:
+        v = np.asarray(u, dtype=float)
+        if compensate:
+            v = v + sign(v) * dz
+        # minimum/maximum: np.clip's values at a fraction of its call overhead
+        if sat is not None:
+            v = minimum(maximum(v, -sat), sat)
+        if dz:
+            if shift:  # v - sign(v) dz outside, v - v = 0 inside
+                v = v - minimum(maximum(v, -dz), dz)
+            else:
+                v = where(absolute(v) <= dz, 0.0, v)
+        return v
+
+    return effective

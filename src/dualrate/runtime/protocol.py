@@ -365,7 +365,7 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
             raise ProtocolError("length")
         u = struct.unpack_from(f"!{na}d", msg, off)
         _finite(sent_at, *u)
-        return Datagram(direction, plant_id, session, seq, k, sent_at, flags, u_pi=tuple(u))
+        return _datagram(direction, plant_id, session, seq, k, sent_at, flags, u_pi=tuple(u))
     if len(msg) < off + _MEAS.size:
         raise ProtocolError("length")
     fp, y, u_last, nx, npc = _MEAS.unpack_from(msg, off)
@@ -379,9 +379,55 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
     ns = [n for n, _ in pieces]
     if ns and (ns[0] != 0 or any(b <= a for a, b in pairwise(ns))):
         raise ProtocolError("applied", "pieces must start at n = 0 and increase")
-    return Datagram(
-        direction, plant_id, session, seq, k, sent_at, flags, y, u_last, tuple(x), (), pieces, fp
+    return _datagram(
+        direction, plant_id, session, seq, k, sent_at, flags, y, u_last, x, (), pieces, fp
     )
+
+
+_new = object.__new__
+
+
+def _datagram(
+    direction: int,
+    plant_id: int,
+    session: int,
+    seq: int,
+    k: int,
+    sent_at: float,
+    flags: int,
+    y: float = 0.0,
+    u_last: float = 0.0,
+    x: tuple[float, ...] = (),
+    u_pi: tuple[float, ...] = (),
+    applied: tuple[tuple[int, float], ...] = (),
+    fingerprint: bytes = bytes(FINGERPRINT_SIZE),
+) -> Datagram:
+    """``Datagram(...)`` for :func:`decode`, in a third of the time: the frozen dataclass's
+    ``__init__`` sets each of its fields through ``object.__setattr__``; this fills the
+    instance's ``__dict__`` at once (the same fields, so the same datagram: ``==``, ``repr``).
+
+    >>> a = dict(plant_id=1, session=2, seq=3, k=4, sent_at=0.5, flags=0, y=0.1, x=(0.2,))
+    >>> _datagram(MEASUREMENT, **a) == Datagram(MEASUREMENT, **a)
+    True
+    """
+    d = _new(Datagram)
+    d.__dict__.update(
+        direction=direction,
+        plant_id=plant_id,
+        session=session,
+        seq=seq,
+        k=k,
+        sent_at=sent_at,
+        flags=flags,
+        y=y,
+        u_last=u_last,
+        x=x,
+        u_pi=u_pi,
+        applied=applied,
+        fingerprint=fingerprint,
+        refusal=None,
+    )
+    return d
 
 
 def peek_header(data: bytes) -> tuple[int, int, int] | None:

@@ -44,7 +44,7 @@ def actuator_fn(plant: Plant) -> Callable[[FloatArray], FloatArray]:
     the identity for a linear actuator, which skips the copy ``Plant.actuate`` makes."""
     if plant.actuation.is_linear:
         return lambda u: u
-    return lambda u: np.asarray(plant.actuate(u), dtype=float)
+    return plant.actuation.on_arrays()
 
 
 def pd_gains(
