@@ -26,7 +26,7 @@ it sent the measurement, over the measurements sent. Each sender sends its plant
 from ``--sockets`` source ports (default 16; plant i always from the same one), so that the
 kernel's ``SO_REUSEPORT`` balancing, by 4-tuple, spreads them. ``--workers N`` runs
 ``dualrate remote --workers N`` (1: the option is not passed, so that the benchmark also
-runs an older remote).
+runs an older remote); ``--batch-window MS`` passes the remote's own (0: not passed).
 """
 
 from __future__ import annotations
@@ -193,6 +193,9 @@ def main() -> int:
     ap.add_argument("--sensing", choices=("state", "output"), default="state")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--sockets", type=int, default=16, help="source ports per sender")
+    ap.add_argument(
+        "--batch-window", type=float, default=0.0, help="the remote's --batch-window, wall ms"
+    )
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="dualrate-capacity-"))
     key_file = tmp / "link.key"
@@ -222,6 +225,7 @@ def main() -> int:
             "--max-wall",
             str(args.seconds + 120),
             *(("--workers", str(args.workers)) if args.workers != 1 else ()),
+            *(("--batch-window", str(args.batch_window)) if args.batch_window else ()),
         ],
         stdout=subprocess.PIPE,
         text=True,

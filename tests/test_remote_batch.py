@@ -194,3 +194,47 @@ def test_the_remotes_encoder_gives_the_bytes_of_encode(
     fields = dict(plant_id=plant_id, session=7, seq=seq, k=k, sent_at=sent_at, measured=measured)
     want = P.encode(P.Datagram.control(**fields, u_pi=tuple(u_pi)), key)
     assert P.encode_control(**fields, u_pi=tuple(u_pi), key=key) == want
+
+
+def test_the_servers_window_lets_a_batch_gather(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With ``window``, a datagram waiting wakes the server, which lets the window pass
+    before it reads: the datagrams that arrive meanwhile (sent here from inside the
+    window's sleep, so no clock decides) are answered in the same batch."""
+    import socket
+
+    from dualrate.runtime import remote as remote_module
+    from dualrate.runtime.remote import RemoteServer
+
+    sys_ = system("state")
+    items = [a for a in arrivals(sys_, 5, "di-p") if a[3].k == 0][:4]
+    assert len(items) >= 2
+    server_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    server_sock.bind(("127.0.0.1", 0))
+    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    client.bind(("127.0.0.1", 0))
+    addr = server_sock.getsockname()
+    session = RemoteSession(sys_, get("di-p"), KEY, wait_lr=WAIT, session_id=9)
+    server = RemoteServer(session, server_sock, window=0.01)
+    windows: list[float] = []
+
+    def window(seconds: float) -> None:
+        windows.append(seconds)
+        for _, data, _, _ in items[1:]:  # arrive within the window
+            client.sendto(data, addr)
+
+    monkeypatch.setattr(remote_module.time, "sleep", window)
+    client.sendto(items[0][1], addr)
+    try:
+        server.run(lambda: server.read >= len(items), max_wall=30.0)
+    finally:
+        server_sock.close()
+    client.settimeout(5.0)
+    answers = [P.decode(client.recv(P.MAX_SIZE), KEY) for _ in items]
+    client.close()
+    assert windows == [0.01]
+    assert (server.batches, server.read) == (1, len(items))
+    assert sorted(d.plant_id for d in answers) == sorted(m.plant_id for *_, m in items)
+    assert all(d.measured for d in answers)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
+        with pytest.raises(ValueError, match="^window: must be non-negative"):
+            RemoteServer(session, other, window=-1.0)

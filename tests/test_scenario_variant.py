@@ -190,4 +190,3 @@ def test_an_untruncated_law_has_no_max_in_its_table() -> None:
         "eta": 0.03,
         "phi": 0.02,
     }
-

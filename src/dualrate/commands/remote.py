@@ -65,6 +65,15 @@ def register(sub: Any) -> None:
         help="SCHED_FIFO priority 1-99 for the loop (default 0: normal scheduling)",
     )
     p.add_argument(
+        "--batch-window",
+        type=opt.finite,
+        default=0.0,
+        metavar="MS",
+        help="wall ms to let the datagrams of a batch gather before answering them together "
+        "(default 0: at once); every answer waits up to MS more, and a remote serving many "
+        "plants spends less CPU per measurement",
+    )
+    p.add_argument(
         "--axes",
         default=None,
         help="serve the axes of a [reference_y] scenario, e.g. x,y: plant id 1 is the X axis "
@@ -105,6 +114,11 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--rt-priority", "priority", "must be in 0..99")
     if args.workers < 1:
         raise InputError("--workers", "workers", "must be at least 1")
+    wait_ms = 1e3 * wait * args.time_scale
+    if not 0 <= args.batch_window < wait_ms:
+        raise InputError(
+            "--batch-window", "MS", f"must be in [0, {wait_ms:g}), below the waiting time (wall ms)"
+        )
     check_files((args.stats, "--stats"))
     socks = bind_group(parse_addr(args.listen, "--listen"), args.workers, "--listen")
     stop = StopFlag().install()
@@ -125,7 +139,7 @@ def run(args: argparse.Namespace) -> int:
             systems=systems,
             log=stderr_line,
         )
-        server = RemoteServer(session, sock)
+        server = RemoteServer(session, sock, window=args.batch_window / 1e3)
         if tick is not None:
             servers.append(server)
         try:

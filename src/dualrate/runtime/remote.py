@@ -48,11 +48,18 @@ class RemoteServer:
         The controllers of every plant.
     sock : socket.socket
         A bound UDP socket.
+    window : float
+        Wall seconds to let a batch gather once a datagram is waiting, before reading it
+        (0: read at once). Every answer waits up to ``window`` more; the batches are larger,
+        so that the vectorised call's fixed cost is shared by more measurements.
     """
 
-    def __init__(self, session: RemoteSession, sock: socket.socket) -> None:
+    def __init__(self, session: RemoteSession, sock: socket.socket, window: float = 0.0) -> None:
+        if not window >= 0:
+            raise ValueError("window: must be non-negative")
         self.session = session
         self.sock = sock
+        self.window = window
         self.compute = array("d")
         self.compute_timeout = array("d")
         self.errors: Counter[str] = Counter()
@@ -91,6 +98,8 @@ class RemoteServer:
             timeout = 0.2 if timer is None else min(0.2, max(0.0, timer - now))
             ready, _, _ = select.select([sock], [], [], timeout)
             if ready:
+                if self.window:
+                    time.sleep(self.window)
                 batch = []
                 for _ in range(READS):
                     try:
