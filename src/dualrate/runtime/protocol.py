@@ -321,9 +321,10 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
         ``tag``, ``direction``, ``length``, ``value``, ``applied`` (the pieces do not start
         at ``n = 0`` or their ``n`` do not increase).
     """
-    if not isinstance(data, bytes | bytearray | memoryview):
-        raise ProtocolError("size", "not bytes")
-    data = bytes(data)
+    if type(data) is not bytes:  # a socket gives bytes: the rest is converted once
+        if not isinstance(data, bytearray | memoryview):
+            raise ProtocolError("size", "not bytes")
+        data = bytes(data)
     n = len(data)
     if n < HEADER_SIZE + TAG_SIZE + 1 or n > MAX_SIZE:
         raise ProtocolError("size", f"{n} bytes")
@@ -363,22 +364,27 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
         off += _CTRL.size
         if not 1 <= na <= MAX_ACTIONS or len(msg) != off + 8 * na:
             raise ProtocolError("length")
-        u = struct.unpack_from(f"!{na}d", msg, off)
-        _finite(sent_at, *u)
-        return _datagram(direction, plant_id, session, seq, k, sent_at, flags, u_pi=tuple(u))
+        u = _DOUBLES[na].unpack_from(msg, off)
+        if not (_isfinite(sent_at) and all(map(_isfinite, u))):
+            raise ProtocolError("value", "non-finite number")
+        return _datagram(direction, plant_id, session, seq, k, sent_at, flags, u_pi=u)
     if len(msg) < off + _MEAS.size:
         raise ProtocolError("length")
     fp, y, u_last, nx, npc = _MEAS.unpack_from(msg, off)
     off += _MEAS.size
     if nx > MAX_STATES or npc > MAX_PIECES or len(msg) != off + 8 * nx + _PIECE.size * npc:
         raise ProtocolError("length")
-    x = struct.unpack_from(f"!{nx}d", msg, off)
-    off += 8 * nx
-    pieces = tuple(_PIECE.unpack_from(msg, off + _PIECE.size * i) for i in range(npc))
-    _finite(sent_at, y, u_last, *x, *(u for _, u in pieces))
-    ns = [n for n, _ in pieces]
-    if ns and (ns[0] != 0 or any(b <= a for a, b in pairwise(ns))):
-        raise ProtocolError("applied", "pieces must start at n = 0 and increase")
+    x = _DOUBLES[nx].unpack_from(msg, off)
+    if not (_isfinite(sent_at) and _isfinite(y) and _isfinite(u_last) and all(map(_isfinite, x))):
+        raise ProtocolError("value", "non-finite number")
+    pieces: tuple[tuple[int, float], ...] = ()
+    if npc:
+        off += 8 * nx
+        pieces = tuple(_PIECE.unpack_from(msg, off + _PIECE.size * i) for i in range(npc))
+        _finite(*(u for _, u in pieces))
+        ns = [n for n, _ in pieces]
+        if ns[0] != 0 or any(b <= a for a, b in pairwise(ns)):
+            raise ProtocolError("applied", "pieces must start at n = 0 and increase")
     return _datagram(
         direction, plant_id, session, seq, k, sent_at, flags, y, u_last, x, (), pieces, fp
     )
@@ -438,6 +444,11 @@ def peek_header(data: bytes) -> tuple[int, int, int] | None:
         return None
     magic, version, _, _, plant_id, session, _, k, _ = _HEADER.unpack_from(data)
     return (plant_id, session, k) if magic == MAGIC and version == VERSION else None
+
+
+_isfinite = math.isfinite
+_DOUBLES = [struct.Struct(f"!{n}d") for n in range(max(MAX_STATES, MAX_ACTIONS) + 1)]
+"""``_DOUBLES[n]``: ``n`` big-endian doubles (the states of a measurement, a packet's actions)."""
 
 
 def _finite(*values: float) -> None:
