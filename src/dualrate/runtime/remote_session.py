@@ -157,6 +157,8 @@ class RemoteSession:
         self.table = ControllerTable(system, strategy)
         self.tables = {pid: ControllerTable(o, strategy) for pid, o in (systems or {}).items()}
         self._estimates = self.table.estimator is not None
+        # the states a measurement must carry for the prediction stage (None: no stage)
+        self._needs_state = None if self.table.predictor is None else system.model.order
         self._retired: list[tuple[int, int]] = []  # (plant id, row)
         self._key_of: dict[int, PlantKey] = {}  # plant id -> its key in plants
 
@@ -321,7 +323,7 @@ class RemoteSession:
         prediction stage; the PI alone needs the output only."""
         if self._estimates:
             return bool(d.applied)
-        return self.table.predictor is None or len(d.x) == self.system.model.order
+        return self._needs_state is None or len(d.x) == self._needs_state
 
     def _queue(
         self, st: PlantState, key: PlantKey, k: int, u_pi: tuple[float, ...], measured: bool
