@@ -302,7 +302,7 @@ def encode_control(
         raise ValueError("u_pi: need 1 to 64 actions")
     flags = (FLAG_MEASURED if measured else 0) | (FLAG_INSECURE if key is None else 0)
     head = _HEADER.pack(MAGIC, VERSION, CONTROL, flags, plant_id, session, seq, k, sent_at)
-    msg = head + _CTRL.pack(n) + struct.pack(f"!{n}d", *u_pi)
+    msg = head + _CTRL.pack(n) + _DOUBLES[n].pack(*u_pi)
     return msg + (bytes(TAG_SIZE) if key is None else tag(key, msg))
 
 

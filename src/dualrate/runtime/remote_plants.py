@@ -69,10 +69,20 @@ class PlantState:
             "stale_lr": self.stale,
         }
 
-    @property
-    def base(self) -> float:
-        """The period grid's origin learnt from the arrivals (earliest ``a_m - m NT``)."""
-        return min(self.offsets)
+    base: float = math.inf
+    """The period grid's origin learnt from the arrivals: the earliest ``a_m - m NT`` of
+    :attr:`offsets` (:meth:`arrived` keeps it)."""
+
+    def arrived(self, offset: float) -> None:
+        """A measurement's ``a_m - m NT``: into :attr:`offsets` (the last 16), and
+        :attr:`base` their minimum again (recomputed only when the minimum leaves)."""
+        offsets = self.offsets
+        leaving = offsets[0] if len(offsets) == offsets.maxlen else None
+        offsets.append(offset)
+        if leaving is not None and leaving == self.base:
+            self.base = min(offsets)
+        elif offset < self.base:
+            self.base = offset
 
 
 def default_wait_lr(config: ControllerConfig, delay_upper: float) -> float:

@@ -271,7 +271,7 @@ class RemoteSession:
         first = st.next_k
         self.counts["applied_actual"] += 1
         st.next_k, st.silent = d.k + 1, 0
-        st.offsets.append(now - d.k * self.period)
+        st.arrived(now - d.k * self.period)
         self._schedule(st, key, d.k + 1)
         return st, key, first, d
 
