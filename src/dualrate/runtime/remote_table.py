@@ -104,27 +104,40 @@ class ControllerTable:
         self.est_x = np.zeros((0, nx))
         self.est_P = np.zeros((0, nx, nx))
         self._free: list[int] = []
+        self._pending: dict[int, int] = {}  # row -> k of the rows added, not at rest yet
 
     # -- rows ------------------------------------------------------------------------------
     def add(self, k: int) -> int:
         """A new plant whose loop is at rest before period ``k``; returns its row. Mirrors
         :meth:`RemoteController.start_at_rest <dualrate.nodes.RemoteController.start_at_rest>`
-        with ``y = 0`` and ``x = 0`` (the packet it makes is not sent)."""
+        with ``y = 0`` and ``x = 0`` (the packet it makes is not sent). The rows added since
+        the last call are brought to rest together by the next call that uses the table
+        (:meth:`_settle`): a remote that many plants reach at once pays one vectorised step
+        for them, not one each."""
         if not self._free:
             self._grow()
         row = self._free.pop()
         self.est_x[row] = 0.0
         self.est_P[row] = 0.0
         self.u_prev[row] = self.e_prev[row] = 0.0
-        rows = np.array([row])
-        zero = np.zeros(1)
-        self._step(rows, np.array([k - 1]), zero, np.zeros((1, self.nx)), zero)
-        self.last_y[row], self.has_y[row] = 0.0, True
+        self._pending[row] = k
         return row
 
     def release(self, row: int) -> None:
         """The plant of ``row`` is gone; the row may serve another."""
+        self._pending.pop(row, None)
         self._free.append(row)
+
+    def _settle(self) -> None:
+        """The rest step of the rows added since the last call, as one batch."""
+        if not self._pending:
+            return
+        rows = np.fromiter(self._pending, dtype=np.int64, count=len(self._pending))
+        k = np.fromiter(self._pending.values(), dtype=np.int64, count=len(rows))
+        self._pending.clear()
+        zero = np.zeros(len(rows))
+        self._step(rows, k - 1, zero, np.zeros((len(rows), self.nx)), zero)
+        self.last_y[rows], self.has_y[rows] = 0.0, True
 
     def _grow(self) -> None:
         n = len(self.u_prev)
@@ -168,6 +181,7 @@ class ControllerTable:
         <dualrate.nodes.RemoteController.on_measurement>` for ``rows``, the measurement of
         period ``k[i]`` in row ``rows[i]``; returns the packets' ``u_pi``, ``(R, H + 1)``.
         With an estimator, ``x`` is not used and ``applied`` is required."""
+        self._settle()
         est = self.estimator
         if est is not None:
             if applied is None:
@@ -184,6 +198,7 @@ class ControllerTable:
         """Mirrors :meth:`RemoteController.on_timeout
         <dualrate.nodes.RemoteController.on_timeout>` for ``rows`` at periods ``k``
         (each the one after its row's last); returns ``(has_packet, u_pi)``."""
+        self._settle()
         R = len(rows)
         if self.predictor is not None:
             i = k - self.k_last[rows] - 1
