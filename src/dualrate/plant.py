@@ -26,88 +26,19 @@ Examples
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
+
+from dualrate.actuation import Actuation, DeadZoneModel
 
 if TYPE_CHECKING:
     import control
 
 FloatArray = npt.NDArray[np.float64]
-DeadZoneModel = Literal["shift", "cut"]
-
-
-@dataclass(frozen=True)
-class Actuation:
-    """Static actuator nonlinearity between the commanded and the effective input.
-
-    Attributes
-    ----------
-    saturation : float or None
-        Symmetric saturation limit, in control action units (c.a.u.); ``None`` for none.
-    dead_zone : float or None
-        Half-width of the dead zone, c.a.u.; ``None`` for none.
-    dead_zone_model : {"shift", "cut"}
-        ``"shift"``: ``u - sign(u) dz`` outside the zone (a motor's static friction);
-        ``"cut"``: ``u`` unchanged outside the zone.
-    compensation : bool
-        Dead-zone compensation in the actuator: a commanded ``u != 0`` is pre-shifted by
-        ``sign(u) dz`` before the saturation, as practitioners do on such drives.
-    """
-
-    saturation: float | None = None
-    dead_zone: float | None = None
-    dead_zone_model: DeadZoneModel = "shift"
-    compensation: bool = False
-
-    def __post_init__(self) -> None:
-        if self.saturation is not None and not self.saturation > 0:
-            raise ValueError("saturation: must be positive")
-        if self.dead_zone is not None and not self.dead_zone >= 0:
-            raise ValueError("dead_zone: must be non-negative")
-        if self.dead_zone_model not in ("shift", "cut"):
-            raise ValueError("dead_zone_model: must be 'shift' or 'cut'")
-
-    @property
-    def is_linear(self) -> bool:
-        """True when neither saturation nor dead zone is present."""
-        return self.saturation is None and not self.dead_zone
-
-    def __call__(self, u: float | FloatArray) -> float | FloatArray:
-        """Effective plant input for a commanded ``u`` (scalar or array)."""
-        if isinstance(u, float | int):
-            return self._scalar(float(u))
-        v = self.on_arrays()(u)
-        if np.ndim(v) == 0:
-            return float(v)
-        return v
-
-    def on_arrays(self) -> Callable[[FloatArray], FloatArray]:
-        """The map of :meth:`__call__` on an array, as a function with the choices of this
-        actuation made once (the batch engine's and the remote's hot path: a call costs the
-        ufuncs only). Built once per actuation and remembered."""
-        fn = _ARRAY_MAPS.get(self)
-        if fn is None:
-            fn = _ARRAY_MAPS[self] = _array_map(self)
-        return fn
-
-    def _scalar(self, v: float) -> float:
-        """The same map as :meth:`__call__` on one float, without numpy (the hot path)."""
-        dz = self.dead_zone or 0.0
-        if self.compensation and dz and v != 0.0:
-            v = v + math.copysign(dz, v)
-        if self.saturation is not None:
-            v = min(max(v, -self.saturation), self.saturation)
-        if dz:
-            if abs(v) <= dz:
-                return 0.0
-            if self.dead_zone_model == "shift":
-                v = v - math.copysign(dz, v)
-        return v
 
 
 @dataclass(frozen=True)
@@ -384,31 +315,3 @@ class Plant:
         num = np.asarray(self.num, dtype=float)
         den = np.asarray(self.den, dtype=float)
         return num / den[0], den / den[0]
-
-
-_ARRAY_MAPS: dict[Actuation, Callable[[FloatArray], FloatArray]] = {}
-""":meth:`Actuation.on_arrays` by actuation (kept out of the instance, which is pickled)."""
-
-
-def _array_map(a: Actuation) -> Callable[[FloatArray], FloatArray]:
-    dz = a.dead_zone or 0.0
-    sat = a.saturation
-    compensate = bool(a.compensation and dz)
-    shift = a.dead_zone_model == "shift"
-    minimum, maximum, sign, where, absolute = np.minimum, np.maximum, np.sign, np.where, np.abs
-
-    def effective(u: FloatArray) -> FloatArray:
-        v = np.asarray(u, dtype=float)
-        if compensate:
-            v = v + sign(v) * dz
-        # minimum/maximum: np.clip's values at a fraction of its call overhead
-        if sat is not None:
-            v = minimum(maximum(v, -sat), sat)
-        if dz:
-            if shift:  # v - sign(v) dz outside, v - v = 0 inside
-                v = v - minimum(maximum(v, -dz), dz)
-            else:
-                v = where(absolute(v) <= dz, 0.0, v)
-        return v
-
-    return effective

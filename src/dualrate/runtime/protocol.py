@@ -1,30 +1,10 @@
 """Wire format of the UDP runtime: versioned, binary (``struct``), authenticated.
 
-Every datagram is ``header || payload || tag`` (network byte order, see ``docs/protocol.md``):
-
-=========  ======  ==========================================================
-field      type    meaning
-=========  ======  ==========================================================
-magic      2s      ``b"DR"``
-version    B       :data:`VERSION`
-direction  B       1 = measurement (local -> remote), 2 = control, 3 = refusal (remote -> local)
-flags      H       bit 0: measured (control); bit 1: insecure (no key, zero tag)
-plant_id   I       plant identifier
-session    Q       sender's session id, random at each process start
-seq        I       sender's sequence number on this link (anti-replay)
-k          i       sensor-period index
-sent_at    d       sender's clock at sending, s
-=========  ======  ==========================================================
-
-Measurement payload: ``fingerprint`` (8s, :mod:`dualrate.runtime.fingerprint`: what the
-remote must agree on), ``y`` (d), ``u_last`` (d), ``nx`` (B), ``np`` (B), then ``nx`` doubles
-of state and ``np`` pieces ``(n, u)`` (H, d) of what the actuator applied over the previous
-period (output sensing; ``np = 0`` with state sensing, ``nx = 0`` with output sensing).
-Control payload: ``n`` (B) = H + 1, then ``n`` doubles ``u_PI,k .. u^_PI,k+H``.
-Refusal payload (:class:`Refusal`): ``reason`` (B), the refused local ``session`` (Q),
-``count`` (I), ``nf`` (B), then ``nf`` bytes of the remote's fingerprint fields.
-Tag: HMAC-SHA256 over header and payload, truncated to 16 bytes (as RFC 4868 does); sixteen
-zero bytes with the insecure flag when no key is used.
+Every datagram is ``header || payload || tag`` in network byte order: the header
+(``magic``, ``version``, ``direction``, ``flags``, ``plant_id``, ``session``, ``seq``, ``k``,
+``sent_at``: :data:`_HEADER`), a measurement's, control packet's or refusal's payload, and a
+16-byte HMAC-SHA256 tag (zeros, with the insecure flag, when no key is used). The fields,
+their types and sizes are tabled in ``docs/protocol.md``.
 
 :func:`decode` turns any byte string into a :class:`Datagram` or raises
 :class:`ProtocolError` (with a ``reason``), and never anything else.
@@ -52,6 +32,7 @@ import math
 import struct
 from dataclasses import dataclass
 from itertools import pairwise
+from typing import Any
 
 from dualrate.runtime.tags import TAG_SIZE, tag
 
@@ -200,21 +181,8 @@ class Datagram:
     ) -> Datagram:
         """A measurement packet."""
         pieces = tuple((int(n), float(u)) for n, u in applied)
-        return cls(
-            MEASUREMENT,
-            plant_id,
-            session,
-            seq,
-            k,
-            sent_at,
-            0,
-            y,
-            u_last,
-            tuple(x),
-            (),
-            pieces,
-            fingerprint,
-        )
+        fields = (plant_id, session, seq, k, sent_at, 0, y, u_last, tuple(x), (), pieces)
+        return cls(MEASUREMENT, *fields, fingerprint)
 
     @classmethod
     def control(
@@ -367,7 +335,10 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
         u = _DOUBLES[na].unpack_from(msg, off)
         if not (_isfinite(sent_at) and all(map(_isfinite, u))):
             raise ProtocolError("value", "non-finite number")
-        return _datagram(direction, plant_id, session, seq, k, sent_at, flags, u_pi=u)
+        return _datagram(
+            direction, plant_id, session, seq, k, sent_at, flags, 0.0, 0.0, (), u, (),
+            _NO_FINGERPRINT, None,
+        )  # fmt: skip
     if len(msg) < off + _MEAS.size:
         raise ProtocolError("length")
     fp, y, u_last, nx, npc = _MEAS.unpack_from(msg, off)
@@ -386,53 +357,26 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
         if ns[0] != 0 or any(b <= a for a, b in pairwise(ns)):
             raise ProtocolError("applied", "pieces must start at n = 0 and increase")
     return _datagram(
-        direction, plant_id, session, seq, k, sent_at, flags, y, u_last, x, (), pieces, fp
+        direction, plant_id, session, seq, k, sent_at, flags, y, u_last, x, (), pieces, fp, None
     )
 
 
 _new = object.__new__
+_FIELDS = tuple(Datagram.__dataclass_fields__)
+_NO_FINGERPRINT = bytes(FINGERPRINT_SIZE)
 
 
-def _datagram(
-    direction: int,
-    plant_id: int,
-    session: int,
-    seq: int,
-    k: int,
-    sent_at: float,
-    flags: int,
-    y: float = 0.0,
-    u_last: float = 0.0,
-    x: tuple[float, ...] = (),
-    u_pi: tuple[float, ...] = (),
-    applied: tuple[tuple[int, float], ...] = (),
-    fingerprint: bytes = bytes(FINGERPRINT_SIZE),
-) -> Datagram:
-    """``Datagram(...)`` for :func:`decode`, in a third of the time: the frozen dataclass's
-    ``__init__`` sets each of its fields through ``object.__setattr__``; this fills the
-    instance's ``__dict__`` at once (the same fields, so the same datagram: ``==``, ``repr``).
+def _datagram(*fields: Any) -> Datagram:
+    """``Datagram(*fields)`` (all fourteen, in order) for :func:`decode`, in half the time:
+    the frozen dataclass's ``__init__`` sets each field through ``object.__setattr__``; this
+    fills the instance's ``__dict__`` at once (the same fields: ``==``, ``repr``).
 
-    >>> a = dict(plant_id=1, session=2, seq=3, k=4, sent_at=0.5, flags=0, y=0.1, x=(0.2,))
-    >>> _datagram(MEASUREMENT, **a) == Datagram(MEASUREMENT, **a)
+    >>> a = (MEASUREMENT, 1, 2, 3, 4, 0.5, 0, 0.1, 0.0, (0.2,), (), (), bytes(8), None)
+    >>> _datagram(*a) == Datagram(*a)
     True
     """
     d = _new(Datagram)
-    d.__dict__.update(
-        direction=direction,
-        plant_id=plant_id,
-        session=session,
-        seq=seq,
-        k=k,
-        sent_at=sent_at,
-        flags=flags,
-        y=y,
-        u_last=u_last,
-        x=x,
-        u_pi=u_pi,
-        applied=applied,
-        fingerprint=fingerprint,
-        refusal=None,
-    )
+    d.__dict__.update(zip(_FIELDS, fields, strict=True))
     return d
 
 

@@ -78,6 +78,8 @@ from dualrate.runtime.remote_table import ControllerTable
 from dualrate.strategies import Strategy
 from dualrate.system import System
 
+_Work = tuple[PlantState, PlantKey, int, Datagram]  # plant, key, first period unanswered, datagram
+
 
 class RemoteSession:
     """Slow PI + prediction + packet generator for many plants, on datagrams (sans-I/O).
@@ -157,7 +159,6 @@ class RemoteSession:
         self.table = ControllerTable(system, strategy)
         self.tables = {pid: ControllerTable(o, strategy) for pid, o in (systems or {}).items()}
         self._estimates = self.table.estimator is not None
-        # the states a measurement must carry for the prediction stage (None: no stage)
         self._needs_state = None if self.table.predictor is None else system.model.order
         self._retired: list[tuple[int, int]] = []  # (plant id, row)
         self._key_of: dict[int, PlantKey] = {}  # plant id -> its key in plants
@@ -226,9 +227,7 @@ class RemoteSession:
             work = work[n:]
         self._release()
 
-    def _admit(
-        self, data: bytes, addr: Any, now: float
-    ) -> tuple[PlantState, PlantKey, int, Datagram] | None:
+    def _admit(self, data: bytes, addr: Any, now: float) -> _Work | None:
         """One datagram through the black channel and the plant's books: what to answer."""
         try:
             d = self.channel.accept(data)
@@ -275,9 +274,7 @@ class RemoteSession:
         self._schedule(st, key, d.k + 1)
         return st, key, first, d
 
-    def _answer(
-        self, table: ControllerTable, work: list[tuple[PlantState, PlantKey, int, Datagram]]
-    ) -> None:
+    def _answer(self, table: ControllerTable, work: list[_Work]) -> None:
         """Answer measurements of distinct plants of ``table``, after the periods before each
         whose timeout has not fired yet (their estimates, not sent)."""
         rows, k = np.array([(w[0].row, w[3].k) for w in work]).T
@@ -320,7 +317,7 @@ class RemoteSession:
     def _fits(self, d: Datagram) -> bool:
         """Whether a measurement carries what the controllers need: the applied pieces for
         the estimator (output sensing), else the state of the model's order for the
-        prediction stage; the PI alone needs the output only."""
+        prediction stage (``_needs_state``; ``None``: none); the PI needs the output only."""
         if self._estimates:
             return bool(d.applied)
         return self._needs_state is None or len(d.x) == self._needs_state
