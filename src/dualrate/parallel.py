@@ -152,7 +152,6 @@ def _pool(workers: int, preload: tuple[str, ...] = ()) -> ProcessPoolExecutor:
     """The local pool, with exactly ``workers`` processes (the previous one if it has)."""
     global _POOL, _POOL_SIZE
     if _POOL is not None and _POOL_SIZE != workers:
-        _join_start()
         _shutdown()
     if _POOL is None:
         from concurrent.futures import ProcessPoolExecutor

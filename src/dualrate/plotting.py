@@ -102,6 +102,11 @@ def plot_delay_histogram(
     return _finish(fig, ax, path)
 
 
+def close(fig: Figure) -> None:
+    """Release a figure's memory (a command that only writes a figure's file calls it)."""
+    plt.close(fig)
+
+
 def _finish(fig: Figure, ax: Any, path: str | Path | None) -> Figure:
     """Grid on the main axes, tight layout, saved to ``path`` when given."""
     ax.grid(alpha=0.3)

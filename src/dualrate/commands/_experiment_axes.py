@@ -116,7 +116,7 @@ def run_axes(args: Any, sc: Any, strategies: list[str], prio: int) -> int:
     """The two-axis experiment of the command's ``args``; the exit code. Interrupted (SIGINT,
     SIGTERM), it writes the summary of the runs that finished, ``"complete": false``, as
     the one-axis experiment does."""
-    from dualrate.commands.experiment import run_options, run_summarised
+    from dualrate.commands.experiment import run_facts, run_options, run_summarised
     from dualrate.runtime.experiment_axes import (
         local_priority,
         run_axes_experiment,
@@ -127,15 +127,7 @@ def run_axes(args: Any, sc: Any, strategies: list[str], prio: int) -> int:
     if args.dashboard is not None:
         raise InputError("--dashboard", "dashboard", "not with a two-axis scenario")
     out = Path(args.out)
-    facts = dict(
-        scenario=sc.name,
-        duration=args.duration,
-        time_scale=args.time_scale,
-        rt_priority=prio,
-        rt_priority_local=local_priority(prio),
-        metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the "
-        + ("twin's log of its writes" if args.plant_io == "opcua" else "locals' actuations"),
-    )
+    facts = run_facts(args, sc, prio, "locals' actuations", rt_priority_local=local_priority(prio))
     axes = axes_of(sc)
     got = run_summarised(
         lambda bar: run_axes_experiment(strategies, progress=bar, **run_options(args, out, prio)),

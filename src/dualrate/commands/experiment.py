@@ -114,6 +114,22 @@ def run_options(args: argparse.Namespace, out: Path, prio: int) -> dict[str, Any
     )
 
 
+def run_facts(
+    args: argparse.Namespace, sc: Any, prio: int, actuations: str, **more: Any
+) -> dict[str, Any]:
+    """What both experiments' ``summary.json`` says of the run (``more`` among them), and
+    where the metrics come from: the twin's log, or ``actuations``."""
+    source = "twin's log of its writes" if args.plant_io == "opcua" else actuations
+    return dict(
+        scenario=sc.name,
+        duration=args.duration,
+        time_scale=args.time_scale,
+        rt_priority=prio,
+        **more,
+        metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the {source}",
+    )
+
+
 def run_summarised(
     run: Callable[[Any], tuple[dict[str, Any], R]],
     partial: Callable[[dict[str, Any]], dict[str, Any]],
@@ -177,15 +193,7 @@ def run(args: argparse.Namespace) -> int:
 
         return run_axes(args, sc, strategies, prio)
     dashboard = experiment_dashboard(args.dashboard)
-    facts = dict(
-        scenario=sc.name,
-        duration=args.duration,
-        time_scale=args.time_scale,
-        rt_priority=prio,
-        paper_table4=TABLE4,
-        metrics_grid=f"basic period t = {sc.config.timing.t:g} s, from the "
-        + ("twin's log of its writes" if args.plant_io == "opcua" else "local's actuations"),
-    )
+    facts = run_facts(args, sc, prio, "local's actuations", paper_table4=TABLE4)
     got = run_summarised(
         lambda bar: run_experiment(
             strategies, progress=bar, dashboard=dashboard, **run_options(args, out, prio)
@@ -199,9 +207,7 @@ def run(args: argparse.Namespace) -> int:
     if isinstance(got, int):
         return got
     summary, results = got
-    import matplotlib.pyplot as plt
-
-    from dualrate.plotting import plot_responses
+    from dualrate.plotting import close, plot_responses
 
     nom = {"nominal": results["nominal"]}
     dd: dict[str, Any] = {k: results[k] for k in ("dd-np", "dd-p") if k in results}
@@ -213,7 +219,7 @@ def run(args: argparse.Namespace) -> int:
             title=f"{sc.name} over UDP: nominal vs DD-NP vs DD-P (Figure 10 style)",
             path=out / "figure10.png",
         )
-        plt.close(fig)
+        close(fig)
     if "di-p" in results:
         fig = plot_responses(
             {**nom, "di-p": results["di-p"]},
@@ -221,7 +227,7 @@ def run(args: argparse.Namespace) -> int:
             title=f"{sc.name} over UDP: nominal vs DI-P (Figure 11 style)",
             path=out / "figure11.png",
         )
-        plt.close(fig)
+        close(fig)
     print(format_table(summary))
     print(f"wrote {out}/")
     return 0

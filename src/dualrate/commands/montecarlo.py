@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 ETA_FROM = 10_000
-"""Runs from which a probe times the runs and the ETA is printed before they start."""
+"""Runs from which the ETA is told, from the first chunk's first periods."""
 
 
 def first_chunk_eta(

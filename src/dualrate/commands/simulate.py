@@ -105,12 +105,10 @@ def run(args: argparse.Namespace) -> int:
         results[name].to_csv(out / f"{name}.csv")
     summary = summarise(results, system.reference)
     write_json(out / "summary.json", summary)
-    import matplotlib.pyplot as plt
-
-    from dualrate.plotting import plot_responses
+    from dualrate.plotting import close, plot_responses
 
     title = f"{sc.name}: " + ", ".join(names)
-    plt.close(plot_responses(results, real, title=title, path=out / "response.png"))
+    close(plot_responses(results, real, title=title, path=out / "response.png"))
     print(format_summary(summary))
     print(f"wrote {out}/")
     return 0

@@ -15,7 +15,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from dualrate.network.delay import ShiftedExponential  # noqa: E402
 from dualrate.network.delay.base import DelayLaw  # noqa: E402
 from dualrate.network.realisation import Realisation  # noqa: E402
-from dualrate.plotting import COLORS, STYLES, loss_markers, plot_delay_histogram  # noqa: E402
+from dualrate.plotting import COLORS, STYLES, close, loss_markers, plot_delay_histogram  # noqa: E402, F401
 from dualrate.plotting import plot_responses as _plot_responses  # noqa: E402
 from dualrate.reproduce.lissajous import Lissajous  # noqa: E402
 from dualrate.simulate import SimulationResult  # noqa: E402
@@ -105,8 +105,3 @@ def figure12(
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     return fig
-
-
-def close(fig: Figure) -> None:
-    """Release a figure's memory."""
-    plt.close(fig)

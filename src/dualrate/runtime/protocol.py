@@ -333,8 +333,7 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
         if not 1 <= na <= MAX_ACTIONS or len(msg) != off + 8 * na:
             raise ProtocolError("length")
         u = _DOUBLES[na].unpack_from(msg, off)
-        if not (_isfinite(sent_at) and all(map(_isfinite, u))):
-            raise ProtocolError("value", "non-finite number")
+        _finite(sent_at, *u)
         return _datagram(
             direction, plant_id, session, seq, k, sent_at, flags, 0.0, 0.0, (), u, (),
             _NO_FINGERPRINT, None,
@@ -346,8 +345,7 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
     if nx > MAX_STATES or npc > MAX_PIECES or len(msg) != off + 8 * nx + _PIECE.size * npc:
         raise ProtocolError("length")
     x = _DOUBLES[nx].unpack_from(msg, off)
-    if not (_isfinite(sent_at) and _isfinite(y) and _isfinite(u_last) and all(map(_isfinite, x))):
-        raise ProtocolError("value", "non-finite number")
+    _finite(sent_at, y, u_last, *x)
     pieces: tuple[tuple[int, float], ...] = ()
     if npc:
         off += 8 * nx
@@ -390,7 +388,6 @@ def peek_header(data: bytes) -> tuple[int, int, int] | None:
     return (plant_id, session, k) if magic == MAGIC and version == VERSION else None
 
 
-_isfinite = math.isfinite
 _DOUBLES = [struct.Struct(f"!{n}d") for n in range(max(MAX_STATES, MAX_ACTIONS) + 1)]
 """``_DOUBLES[n]``: ``n`` big-endian doubles (the states of a measurement, a packet's actions)."""
 

@@ -95,12 +95,11 @@ def simulate_runs(
     out = BatchResult()
     if (workers == 1 or len(tasks) == 1) and dask is None:
         for i, task in enumerate(tasks):  # in this process, with progress as each period ends
-            both = progress if i or watch is None else _Both(progress, watch)
-            out.extend(_simulate_chunk(*task, progress=both, watch=watch if i == 0 else None))
+            out.extend(_simulate_chunk(*task, progress=progress, watch=None if i else watch))
         return out
     work: list[tuple[Any, ...]] = list(tasks)
-    if watch is not None:  # its progress too, in the worker
-        work[0] = (*tasks[0], watch, watch)
+    if watch is not None:  # to the worker of the first chunk
+        work[0] = (*tasks[0], None, watch)
 
     def done(i: int) -> None:
         if progress is not None:
@@ -123,8 +122,9 @@ def _simulate_chunk(
     watch: FirstChunkEta | None = None,
 ) -> BatchResult:
     """Runs ``first .. stop - 1`` (their seeds) of :func:`simulate_runs`: one task."""
-    if watch is not None:
+    if watch is not None:  # told of the start, then of each period as progress is
         watch.start()
+        progress = _Both(progress, watch)
     seeds = list(range(first, stop))
     real = realise_batch(network, n_periods, seeds, system.config.timing.t, sensor=system.sensor)
     return simulate_batch(
