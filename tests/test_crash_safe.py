@@ -13,6 +13,7 @@ import math
 import signal
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -204,22 +205,32 @@ def test_a_local_that_ends_as_planned_says_complete(tmp_path: Path) -> None:
     assert len(_rows(tmp_path / "l.csv")) == stats["periods"] == 10
 
 
+def interrupted_summary(out: Path, scenario: str, axes: tuple[str, ...]) -> dict[str, Any]:
+    """``experiment --strategy di-p`` on ``scenario``, sent SIGTERM once its nominal run is
+    complete on every axis (``()``: one axis) and DD-NP has begun; it exits 130 and its
+    ``summary.json`` is returned."""
+    args = ["experiment", "--scenario", scenario, "--strategy", "di-p", "--duration", "60"]
+    folders = [out / "nominal" / a for a in axes] or [out / "nominal"]
+    done = [f / "local.json" for f in folders]
+    with rt.Processes() as procs:
+        p = procs.start([*args, "--time-scale", "0.05", "--out", str(out), "--rt-priority", "0"])
+        rt.wait_for(lambda: all(f.exists() and json.loads(f.read_text())["complete"]
+                                for f in done), 120)  # fmt: skip
+        next_log = out / "dd-np" / (axes[0] if axes else "") / "log.csv"
+        rt.wait_for(next_log.exists, 60)  # the next run began
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(60) == 130
+    summary: dict[str, Any] = json.loads((out / "summary.json").read_text())
+    assert (summary["complete"], summary["reason"]) == (False, "interrupted (SIGTERM)")
+    assert summary["strategies"] == {}
+    return summary
+
+
 @rt.realtime
 def test_an_experiment_interrupted_writes_the_summary_of_the_runs_that_finished(
     tmp_path: Path,
 ) -> None:
-    out = tmp_path / "exp"
-    args = ["experiment", "--strategy", "di-p", "--duration", "60", "--time-scale", "0.05"]
-    with rt.Processes() as procs:
-        p = procs.start([*args, "--out", str(out), "--rt-priority", "0"])
-        nominal = out / "nominal" / "local.json"
-        rt.wait_for(lambda: nominal.exists() and json.loads(nominal.read_text())["complete"], 120)
-        rt.wait_for(lambda: (out / "dd-np" / "log.csv").exists(), 60)  # the next run began
-        p.send_signal(signal.SIGTERM)
-        assert p.wait(60) == 130
-    summary = json.loads((out / "summary.json").read_text())
-    assert (summary["complete"], summary["reason"]) == (False, "interrupted (SIGTERM)")
-    assert "nominal" in summary and summary["strategies"] == {}
+    summary = interrupted_summary(tmp_path / "exp", "experiment", ())
     assert summary["nominal"]["E"] == 0.0
 
 
@@ -227,19 +238,8 @@ def test_an_experiment_interrupted_writes_the_summary_of_the_runs_that_finished(
 def test_a_two_axis_experiment_interrupted_writes_the_summary_of_the_runs_that_finished(
     tmp_path: Path,
 ) -> None:
-    out = tmp_path / "exp"
-    args = ["experiment", "--scenario", "lissajous", "--strategy", "di-p", "--duration", "60"]
-    with rt.Processes() as procs:
-        p = procs.start([*args, "--time-scale", "0.05", "--out", str(out), "--rt-priority", "0"])
-        done = [out / "nominal" / a / "local.json" for a in ("x", "y")]
-        rt.wait_for(lambda: all(f.exists() and json.loads(f.read_text())["complete"]
-                                for f in done), 120)  # fmt: skip
-        rt.wait_for(lambda: (out / "dd-np" / "x" / "log.csv").exists(), 60)  # the next run
-        p.send_signal(signal.SIGTERM)
-        assert p.wait(60) == 130
-    summary = json.loads((out / "summary.json").read_text())
-    assert (summary["complete"], summary["reason"]) == (False, "interrupted (SIGTERM)")
-    assert summary["axes"] == ["x", "y"] and summary["strategies"] == {}
+    summary = interrupted_summary(tmp_path / "exp", "lissajous", ("x", "y"))
+    assert summary["axes"] == ["x", "y"]
     assert summary["nominal"]["x"]["E"] == summary["nominal"]["y"]["E"] == 0.0
     assert summary["nominal"]["path"]["E"] == 0.0
 
