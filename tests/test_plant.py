@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from dualrate.plant import Actuation, Plant, Segments
@@ -108,3 +110,37 @@ def test_vectorised_reference_sampling_matches_scalar_calls() -> None:
         Table((0.0, 1.0, 3.0), (0.0, 0.05, -0.05)),
     ):
         assert_allclose(sample(ref, ts), [ref(float(t)) for t in ts], rtol=0, atol=1e-15)
+
+
+def _rule(a: Actuation, v: float) -> float:
+    """The actuator map as the class docstring states it, step by step."""
+    dz = a.dead_zone or 0.0
+    if a.compensation and dz and v != 0.0:
+        v += math.copysign(dz, v)
+    if a.saturation is not None:
+        v = min(max(v, -a.saturation), a.saturation)
+    if dz and abs(v) <= dz:
+        return 0.0
+    if dz and a.dead_zone_model == "shift":
+        v -= math.copysign(dz, v)
+    return v
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    sat=st.one_of(st.none(), st.floats(0.1, 10.0)),
+    dz=st.one_of(st.none(), st.just(0.0), st.floats(0.0, 0.5)),
+    model=st.sampled_from(["shift", "cut"]),
+    comp=st.booleans(),
+    u=st.floats(-20.0, 20.0) | st.sampled_from([0.0, -0.0, 0.06, -0.06]),
+)
+def test_float_map_is_the_rule_and_the_array_map(
+    sat: float | None, dz: float | None, model: str, comp: bool, u: float
+) -> None:
+    """``on_floats`` (the simulators' hot path) is the written rule, bit for bit, and agrees
+    with ``on_arrays`` (the batch engine's)."""
+    a = Actuation(saturation=sat, dead_zone=dz, dead_zone_model=model, compensation=comp)  # type: ignore[arg-type]
+    v = a.on_floats()(u)
+    assert v.hex() == _rule(a, u).hex()
+    assert a(u) == v
+    assert v == pytest.approx(float(a.on_arrays()(np.array([u]))[0]), rel=1e-15, abs=1e-15)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from dualrate.config import ControllerConfig
@@ -105,3 +107,43 @@ def test_prediction_horizon_follows_H(cfg: ControllerConfig, linear_plant: Plant
         Predictor(c, linear_plant, "di").predict(
             k=0, x=(0.0, 0.0), y=0.0, u_pi=0.0, u_pi_prev=0.0, e=0.0, references=[0.0], u_held=0.0
         )
+
+
+_finite = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(n=st.sampled_from([1, 2, 3, 4]), data=st.data())
+def test_written_out_arithmetic_is_the_loop_bit_for_bit(n: int, data: st.DataObject) -> None:
+    """``dot_of`` and ``affine_of`` (the orders 2 and 3 written out) give the very floats
+    of the generic loop, so that the reference simulator's numbers do not move."""
+    from dualrate.prediction import _affine, _dot, affine_of, dot_of
+
+    vec = st.tuples(*[_finite] * n)
+    A = data.draw(st.tuples(*[vec] * n))
+    x, b, a = data.draw(vec), data.draw(vec), data.draw(vec)
+    u = data.draw(_finite)
+    assert dot_of(n)(a, x).hex() == _dot(a, x).hex()
+    assert [v.hex() for v in affine_of(n)(A, x, b, u)] == [v.hex() for v in _affine(A, x, b, u)]
+
+
+def test_di_period_forms_each_later_slot_once_with_the_same_actions() -> None:
+    """DI's slots 1..N-1 share one action (PD.slot); the period's end state equals N steps
+    of the model with the actions of ``fast_actions``."""
+    from dualrate.config import Timing
+    from dualrate.controllers.pd import fast_actions
+
+    cfg = ControllerConfig(Timing(T=0.02, N=5, t=0.001), Kp=12.0, Td=0.01, Ti=3.5, M=2)
+    model = Plant.from_tf([6.3], [1.0, 17.7, 0.0], saturation=1.0)
+    pred = Predictor(cfg, model, "di")
+    x, a = pred._period_di((0.01, -0.2), 0.09, 0.05)
+    A, b = pred._fA, pred._fb
+    xs: tuple[float, ...] = (0.01, -0.2)
+    acts = fast_actions(cfg.pd(), 0.09, 0.05, N=5)
+    for act in acts:
+        xs = tuple(
+            sum((r * v for r, v in zip(row, xs, strict=True)), 0.0) + bi * max(-1.0, min(1.0, act))
+            for row, bi in zip(A, b, strict=True)
+        )
+    assert a == acts[-1]
+    assert_allclose(x, xs, rtol=1e-13, atol=1e-15)

@@ -59,7 +59,7 @@ class Actuation:
     def __call__(self, u: float | FloatArray) -> float | FloatArray:
         """Effective plant input for a commanded ``u`` (scalar or array)."""
         if isinstance(u, float | int):
-            return self._scalar(float(u))
+            return self.on_floats()(float(u))
         v = self.on_arrays()(u)
         if np.ndim(v) == 0:
             return float(v)
@@ -74,23 +74,54 @@ class Actuation:
             fn = _ARRAY_MAPS[self] = _array_map(self)
         return fn
 
-    def _scalar(self, v: float) -> float:
-        """The same map as :meth:`__call__` on one float, without numpy (the hot path)."""
-        dz = self.dead_zone or 0.0
-        if self.compensation and dz and v != 0.0:
-            v = v + math.copysign(dz, v)
-        if self.saturation is not None:
-            v = min(max(v, -self.saturation), self.saturation)
-        if dz:
-            if abs(v) <= dz:
-                return 0.0
-            if self.dead_zone_model == "shift":
-                v = v - math.copysign(dz, v)
-        return v
+    def on_floats(self) -> Callable[[float], float]:
+        """The map of :meth:`__call__` on one float, without numpy, as a function with the
+        choices of this actuation made once (the reference simulator's and the prediction
+        stage's hot path). Built once per actuation and remembered."""
+        fn = _FLOAT_MAPS.get(self)
+        if fn is None:
+            fn = _FLOAT_MAPS[self] = _float_map(self)
+        return fn
 
 
 _ARRAY_MAPS: dict[Actuation, Callable[[FloatArray], FloatArray]] = {}
 """:meth:`Actuation.on_arrays` by actuation (kept out of the instance, which is pickled)."""
+_FLOAT_MAPS: dict[Actuation, Callable[[float], float]] = {}
+""":meth:`Actuation.on_floats` by actuation."""
+
+
+def _float_map(a: Actuation) -> Callable[[float], float]:
+    dz = a.dead_zone or 0.0
+    sat = a.saturation
+    compensate = bool(a.compensation and dz)
+    shift = a.dead_zone_model == "shift"
+    copysign = math.copysign
+    if not dz:
+        if sat is None:
+            return _identity
+        low = -sat
+
+        def saturated(v: float) -> float:
+            return min(max(v, low), sat)
+
+        return saturated
+
+    def effective(v: float) -> float:
+        if compensate and v != 0.0:
+            v = v + copysign(dz, v)
+        if sat is not None:
+            v = min(max(v, -sat), sat)
+        if abs(v) <= dz:
+            return 0.0
+        if shift:
+            v = v - copysign(dz, v)
+        return v
+
+    return effective
+
+
+def _identity(v: float) -> float:
+    return v
 
 
 def _array_map(a: Actuation) -> Callable[[FloatArray], FloatArray]:

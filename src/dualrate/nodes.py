@@ -195,14 +195,16 @@ class RemoteController:
     def _step(
         self, k: int, y: float, x: tuple[float, ...], u_held: float, measured: bool
     ) -> ControlPacket:
-        r = self._references.at(self.reference, k)
+        predictor = self._predictor
+        refs = self._references.window(
+            self.reference, k, 1 if predictor is None else self.config.horizon + 1
+        )
+        r = refs[0]
         u = self._pi.update(self._u_prev, self._e_prev, r, y)
         e = r - y
         u_pi: tuple[float, ...] = (u,)
-        if self._predictor is not None:
-            at, ref = self._references.at, self.reference
-            refs = [at(ref, k + i) for i in range(self.config.horizon + 1)]
-            self._last = self._predictor.predict(
+        if predictor is not None:
+            self._last = predictor.predict(
                 k=k, x=x, y=y, u_pi=u, u_pi_prev=self._u_prev, e=e, references=refs, u_held=u_held
             )
             u_pi = u_pi + self._last.u_pi

@@ -21,7 +21,7 @@ Examples
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from dualrate.config import ControllerConfig
@@ -83,7 +83,9 @@ class Predictor:
         tm = config.timing
         self._fast = model.discretise(tm.T)
         self._seg = model.segments(tm.t, tm.steps_per_period)
-        self._actuate = model.actuate if config.predict_nonlinearities else (lambda u: u)
+        self._actuate = (
+            model.actuation.on_floats() if config.predict_nonlinearities else (lambda u: u)
+        )
         self._pd = config.pd()
         self._pd_mode = config.pd(config.tau_mode)
         self._pd_wait = config.pd(config.wait_dd)
@@ -96,15 +98,22 @@ class Predictor:
         self._fC = tuple(float(v) for v in self._fast.C[0])
         self._sA, self._sG = self._seg.rows
         self._N, self._L, self._LN = tm.N, tm.L, tm.steps_per_period
+        self._affine = affine_of(len(self._fb))
+        self._dot = dot_of(len(self._fC))
 
     def _period_di(
         self, x: tuple[float, ...], u_pi: float, u_pi_prev: float
     ) -> tuple[tuple[float, ...], float]:
-        A, b = self._fA, self._fb
-        a = 0.0
-        for j in range(self._N):
-            a = self._pd.slot(j, u_pi, u_pi_prev)
-            x = _affine(A, x, b, float(self._actuate(a)))
+        # Slot 0 carries the derivative kick; every later slot has the same action
+        # (PD.slot), so it is formed and actuated once.
+        A, b, affine, slot = self._fA, self._fb, self._affine, self._pd.slot
+        a = slot(0, u_pi, u_pi_prev)
+        x = affine(A, x, b, float(self._actuate(a)))
+        if self._N > 1:
+            a = slot(1, u_pi, u_pi_prev)
+            w = float(self._actuate(a))
+            for _ in range(1, self._N):
+                x = affine(A, x, b, w)
         return x, a
 
     def _period_dd(
@@ -113,16 +122,17 @@ class Predictor:
         L, LN = self._L, self._LN
         pd, n_hold = (self._pd_mode, self._n_mode) if first else (self._pd_wait, self._n_wait)
         # [0, tau): the held action; then slot j from max(jL, n_hold) to (j+1)L.
+        affine = self._affine
         n = min(n_hold, LN)
         if n > 0:
-            x = _affine(self._sA[n], x, self._sG[n], float(self._actuate(u_held)))
+            x = affine(self._sA[n], x, self._sG[n], float(self._actuate(u_held)))
         a = u_held
         for j in range(self._N):
             lo, hi = max(j * L, n_hold), (j + 1) * L
             if hi <= lo:
                 continue
             a = pd.slot(j, u_pi, u_pi_prev)
-            x = _affine(self._sA[hi - lo], x, self._sG[hi - lo], float(self._actuate(a)))
+            x = affine(self._sA[hi - lo], x, self._sG[hi - lo], float(self._actuate(a)))
         return x, a
 
     def predict(
@@ -167,7 +177,7 @@ class Predictor:
                 xs, held = self._period_di(xs, cur, prev)
             else:
                 xs, held = self._period_dd(xs, cur, prev, held, first=i == 1)
-            y_next = _dot(self._fC, xs)
+            y_next = self._dot(self._fC, xs)
             e_next = references[i] - y_next
             u_next = cur + e_next - alpha * err  # (3.23)
             out_u.append(u_next)
@@ -182,15 +192,57 @@ def _rows(M: FloatArray) -> tuple[tuple[float, ...], ...]:
     return tuple(tuple(float(v) for v in row) for row in M)
 
 
-def _dot(a: tuple[float, ...], x: tuple[float, ...]) -> float:
+Vector = tuple[float, ...]
+Rows = tuple[tuple[float, ...], ...]
+
+
+def _dot(a: Vector, x: Vector) -> float:
     acc = 0.0
     for ai, xi in zip(a, x, strict=True):
         acc += ai * xi
     return acc
 
 
-def _affine(
-    A: tuple[tuple[float, ...], ...], x: tuple[float, ...], b: tuple[float, ...], u: float
-) -> tuple[float, ...]:
+def _affine(A: Rows, x: Vector, b: Vector, u: float) -> Vector:
     """``A x + b u`` on tuples."""
     return tuple(_dot(row, x) + bi * u for row, bi in zip(A, b, strict=True))
+
+
+def _dot2(a: Vector, x: Vector) -> float:
+    return 0.0 + a[0] * x[0] + a[1] * x[1]
+
+
+def _affine2(A: Rows, x: Vector, b: Vector, u: float) -> Vector:
+    (a00, a01), (a10, a11) = A
+    x0, x1 = x
+    return (0.0 + a00 * x0 + a01 * x1 + b[0] * u, 0.0 + a10 * x0 + a11 * x1 + b[1] * u)
+
+
+def _dot3(a: Vector, x: Vector) -> float:
+    return 0.0 + a[0] * x[0] + a[1] * x[1] + a[2] * x[2]
+
+
+def _affine3(A: Rows, x: Vector, b: Vector, u: float) -> Vector:
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = A
+    x0, x1, x2 = x
+    return (
+        0.0 + a00 * x0 + a01 * x1 + a02 * x2 + b[0] * u,
+        0.0 + a10 * x0 + a11 * x1 + a12 * x2 + b[1] * u,
+        0.0 + a20 * x0 + a21 * x1 + a22 * x2 + b[2] * u,
+    )
+
+
+def dot_of(n: int) -> Callable[[Vector, Vector], float]:
+    """``a . x`` for vectors of ``n`` floats, summed as ``0.0 + a0 x0 + a1 x1 + ...`` from the
+    left: the loop of :func:`_dot` written out for the orders of these plants (2 and 3), so
+    that every result is the same float.
+
+    >>> dot_of(2)((1.0, 2.0), (3.0, 4.0)) == _dot((1.0, 2.0), (3.0, 4.0)) == 11.0
+    True
+    """
+    return {2: _dot2, 3: _dot3}.get(n, _dot)
+
+
+def affine_of(n: int) -> Callable[[Rows, Vector, Vector, float], Vector]:
+    """``A x + b u`` for ``n`` states, as :func:`_affine` sums it (:func:`dot_of`)."""
+    return {2: _affine2, 3: _affine3}.get(n, _affine)

@@ -178,11 +178,22 @@ class PeriodSamples:
 
     def at(self, reference: Callable[[float], float], k: int) -> float:
         """``reference(k NT)``."""
+        return self.window(reference, k, 1)[0]
+
+    def window(self, reference: Callable[[float], float], k: int, n: int) -> list[float]:
+        """``reference(i NT)`` for ``i = k .. k + n - 1``.
+
+        >>> PeriodSamples(0.5, keep=8).window(lambda t: t, 2, 3)
+        [1.0, 1.5, 2.0]
+        """
         if reference is not self._of:
             self._of, self._values = reference, {}
-        r = self._values.get(k)
-        if r is None:
-            if len(self._values) > self.keep:
-                self._values.clear()
-            r = self._values[k] = reference(k * self.NT)
-        return r
+        values, out = self._values, []
+        for i in range(k, k + n):
+            r = values.get(i)
+            if r is None:
+                if len(values) > self.keep:
+                    values.clear()
+                r = values[i] = reference(i * self.NT)
+            out.append(r)
+        return out

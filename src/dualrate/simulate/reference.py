@@ -80,6 +80,7 @@ def simulate(
     sensor = system.sensor
     plant = system.plant
     seg = plant.segments(tm.t, LN)
+    actuate = plant.actuation.on_floats()
     C = plant.discretise(tm.t).C[0]
     x = np.zeros(plant.order)
     y = np.empty(n_periods * LN)
@@ -91,31 +92,32 @@ def simulate(
     states = np.empty((n_periods, plant.order))
     estimates = np.empty((n_periods, plant.order)) if remote.estimator is not None else None
 
+    # The realisation as lists of Python scalars (the same values, read per period).
+    lr_lost, rl_lost, tau = (a.tolist() for a in (real.lr_lost, real.rl_lost, real.tau))
+    advance, on_event, seconds, NT = seg.advance, act.on_event, schedule.seconds, tm.NT
     for k in range(n_periods):
         base = k * LN
-        now0 = k * tm.NT
-        y_k, x_k = sensor.sample(float(C @ x), tuple(float(v) for v in x), real.z(k))
+        now0 = k * NT
+        y_k, x_k = sensor.sample(float(C @ x), tuple(x.tolist()), real.z(k))
         applied = applied_pieces(log) if remote.estimates else ()
         meas = Measurement(k=k, y=y_k, x=x_k, u_last=act.value, applied=applied)
-        pkt = remote.on_timeout(k, now0) if real.lr_lost[k] else remote.on_measurement(meas, now0)
+        pkt = remote.on_timeout(k, now0) if lr_lost[k] else remote.on_measurement(meas, now0)
         states[k] = x
         if estimates is not None and remote.estimator is not None:
             estimates[k] = remote.estimator.x
-        arrives = pkt is not None and not real.rl_lost[k]
-        n_pkt = schedule.arrival(float(real.tau[k])) if arrives else None
+        arrives = pkt is not None and not rl_lost[k]
+        n_pkt = schedule.arrival(tau[k]) if arrives else None
         pos = 0
         log = [(0, act.value)]
         for n, ev, j in schedule.with_packet(n_pkt):
             if n > pos:
-                y[base + pos : base + n], x = seg.advance(
-                    x, float(plant.actuate(act.value)), n - pos
-                )
+                y[base + pos : base + n], x = advance(x, float(actuate(act.value)), n - pos)
                 u[base + pos : base + n] = act.value
                 pos = n
-            a = act.on_event(ev, j, now0 + schedule.seconds(n), pkt)
+            a = on_event(ev, j, now0 + seconds(n), pkt)
             if isinstance(a, Action):
                 log.append((n, a.value))
-        y[base + pos : base + LN], x = seg.advance(x, float(plant.actuate(act.value)), LN - pos)
+        y[base + pos : base + LN], x = advance(x, float(actuate(act.value)), LN - pos)
         u[base + pos : base + LN] = act.value
         sources.append(act.source)
 
