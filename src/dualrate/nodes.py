@@ -103,7 +103,7 @@ class RemoteController:
         self.config = config
         self.kind = kind
         self.reference = reference
-        self._references = PeriodSamples(config.timing.NT, keep=4 * (config.horizon + 1))
+        self._references = PeriodSamples(config.timing.NT)
         self.prediction = prediction and config.horizon > 0
         self.plant_id = plant_id
         self._order = model.order

@@ -98,6 +98,7 @@ class Predictor:
         self._fC = tuple(float(v) for v in self._fast.C[0])
         self._sA, self._sG = self._seg.rows
         self._N, self._L, self._LN = tm.N, tm.L, tm.steps_per_period
+        self._alpha = config.pi.alpha
         self._affine = affine_of(len(self._fb))
         self._dot = dot_of(len(self._fC))
 
@@ -168,7 +169,7 @@ class Predictor:
         H = self.config.horizon
         if len(references) < H + 1:
             raise ValueError("references: need r_k .. r_{k+H}")
-        alpha = self.config.pi.alpha
+        alpha = self._alpha
         xs = tuple(float(v) for v in x)
         out_u, out_y, out_x, out_h = [], [], [], []
         cur, prev, err, held = u_pi, u_pi_prev, e, u_held

@@ -162,19 +162,30 @@ class PeriodSamples:
     """``r(k NT)`` of a reference by period ``k``, remembered: a remote controller asks for
     ``r_k .. r_{k+H}`` every period, so each value is computed once.
 
-    At most ``keep`` values are kept (then they are forgotten together); a different
-    reference forgets the values of the previous one.
+    The values are shared by every instance in the process for the same reference object
+    and ``NT`` (the simulations of one scenario all sample the same reference): at most
+    ``keep`` values of a reference are kept (then they are forgotten together).
 
     >>> s = PeriodSamples(0.2, keep=8)
     >>> s.at(lambda t: 10 * t, 3)
     6.000000000000001
     """
 
-    def __init__(self, NT: float, keep: int) -> None:
+    def __init__(self, NT: float, keep: int = 4096) -> None:
         self.NT = NT
         self.keep = keep
         self._of: Callable[[float], float] | None = None
         self._values: dict[int, float] = {}
+
+    def _store(self, reference: Callable[[float], float]) -> dict[int, float]:
+        key = (id(reference), self.NT)
+        hit = _SHARED.get(key)
+        if hit is None or hit[0] is not reference:
+            if len(_SHARED) >= _SHARED_MAX:
+                _SHARED.clear()
+            hit = _SHARED[key] = (reference, {})
+        self._of, self._values = reference, hit[1]
+        return hit[1]
 
     def at(self, reference: Callable[[float], float], k: int) -> float:
         """``reference(k NT)``."""
@@ -186,9 +197,8 @@ class PeriodSamples:
         >>> PeriodSamples(0.5, keep=8).window(lambda t: t, 2, 3)
         [1.0, 1.5, 2.0]
         """
-        if reference is not self._of:
-            self._of, self._values = reference, {}
-        values, out = self._values, []
+        values = self._values if reference is self._of else self._store(reference)
+        out = []
         for i in range(k, k + n):
             r = values.get(i)
             if r is None:
@@ -197,3 +207,9 @@ class PeriodSamples:
                 r = values[i] = reference(i * self.NT)
             out.append(r)
         return out
+
+
+_SHARED: dict[tuple[int, float], tuple[Callable[[float], float], dict[int, float]]] = {}
+"""The values of :class:`PeriodSamples` by ``(id(reference), NT)``, with the reference (kept
+alive, so that its id is not reused while the entry lives)."""
+_SHARED_MAX = 16

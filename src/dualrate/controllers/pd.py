@@ -12,7 +12,7 @@ later slots reduce to ``K u_PI,k``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 PDKind = Literal["di", "dd"]
@@ -26,21 +26,26 @@ class PD:
     Kp: float
     Td: float
     T: float
+    _now: float = field(init=False, repr=False, compare=False)
+    _before: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not self.T > 0:
             raise ValueError("T: must be positive")
         if not self.Td >= 0:
             raise ValueError("Td: must be non-negative")
+        # K (1 + Td/T) and K Td/T: the products the law is evaluated with, from the left.
+        d = self.Td / self.T
+        object.__setattr__(self, "_now", self.Kp * (1.0 + d))
+        object.__setattr__(self, "_before", self.Kp * d)
 
     def action(self, ubar: float, ubar_prev: float) -> float:
         """One PD action from the held PI signal now and one fast period before."""
-        d = self.Td / self.T
-        return self.Kp * (1.0 + d) * ubar - self.Kp * d * ubar_prev
+        return self._now * ubar - self._before * ubar_prev
 
     def slot(self, j: int, u_pi: float, u_pi_prev: float) -> float:
         """Action of fast slot ``j`` of a sensor period whose PI action is ``u_pi``."""
-        return self.action(u_pi, u_pi_prev if j == 0 else u_pi)
+        return self._now * u_pi - self._before * (u_pi_prev if j == 0 else u_pi)
 
 
 def fast_actions(pd: PD, u_pi: float, u_pi_prev: float, N: int) -> list[float]:
