@@ -32,6 +32,7 @@ import atexit
 import itertools
 import multiprocessing
 import os
+import pickle
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -135,15 +136,16 @@ def _worker_init() -> None:
 def _task(
     call: Any,
     initializer: Callable[..., None] | None,
-    initargs: tuple[Any, ...],
+    initargs: bytes,
     fn: Callable[..., R],
     args: tuple[Any, ...],
 ) -> tuple[R, float]:
-    """One task in a worker: the call's initializer first if this worker has not run it."""
+    """One task in a worker: the call's initializer first if this worker has not run it
+    (``initargs``: its arguments, pickled)."""
     global _INITIALISED
     c0 = time.process_time()
     if initializer is not None and _INITIALISED != call:
-        initializer(*initargs)
+        initializer(*pickle.loads(initargs))
         _INITIALISED = call
     return fn(*args), time.process_time() - c0
 
@@ -244,7 +246,10 @@ def run_tasks(
                 done(i)
         return out
     call = (os.getpid(), next(_CALLS))
-    wrapped = [(call, initializer, initargs, fn, task) for task in tasks]
+    # The initializer's arguments pickled once for the call, not once per task: a worker
+    # unpickles them with its first task of the call only.
+    packed = pickle.dumps(initargs, protocol=pickle.HIGHEST_PROTOCOL)
+    wrapped = [(call, initializer, packed, fn, task) for task in tasks]
     if dask is None:
         finished = _on_processes(wrapped, workers)
     else:
