@@ -62,6 +62,15 @@ def version() -> str:
         return "unknown (not installed)"
 
 
+class _Version(argparse.Action):
+    """``--version``: the installed version, looked up only when asked for (reading the
+    package's metadata costs every other command its import)."""
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: Any) -> NoReturn:
+        print(f"{parser.prog} {version()}")
+        parser.exit()
+
+
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     """The top-level parser with every sub-command of :mod:`dualrate.commands`.
 
@@ -75,7 +84,7 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
         description="Packet-based dual-rate PID control for networked control systems "
         "(Cuenca et al.): simulate, reproduce the paper, run over UDP.",
     )
-    parser.add_argument("--version", action="version", version=f"%(prog)s {version()}")
+    parser.add_argument("--version", action=_Version, nargs=0, help="show the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     names = sorted(
