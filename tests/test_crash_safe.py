@@ -54,27 +54,6 @@ def old_fine_log(path: Path, sc: Scenario, report: LocalReport, duration: float)
             f.write(",".join(f"{v:.9g}" for v in row) + "\n")
 
 
-def _journal(
-    tmp_path: Path, sc: Scenario, local: Any, plant: Any, duration: float, **kw: Any
-) -> LocalJournal:
-    """A journal of ``local`` writing ``log.csv``, ``trace.csv``, ``stats.json`` and
-    ``fine.csv`` in ``tmp_path`` (``kw``: ``stats_of``, ``clock``)."""
-    return LocalJournal(
-        tmp_path / "log.csv",
-        tmp_path / "trace.csv",
-        tmp_path / "stats.json",
-        kw.pop("stats_of", dict),
-        local.records,
-        plant.events,
-        fine=tmp_path / "fine.csv",
-        plant=sc.plant(),
-        reference=sc.reference,
-        timing=sc.config.timing,
-        steps=sc.config.timing.steps(duration),
-        **kw,
-    )
-
-
 @pytest.mark.parametrize("strategy", ["di-p", "dd-p"])
 def test_the_journal_writes_the_bytes_the_writers_at_the_end_wrote(
     tmp_path: Path, strategy: str
@@ -90,8 +69,18 @@ def test_the_journal_writes_the_bytes_the_writers_at_the_end_wrote(
         lr=Impairer(imps["lr"], "lr", 7),
         rl=Impairer(imps["rl"], "rl", 7),
     )
-    journal = _journal(
-        tmp_path, sc, local, plant, duration, stats_of=lambda: {"periods": len(local.records)}
+    journal = LocalJournal(
+        tmp_path / "log.csv",
+        tmp_path / "trace.csv",
+        tmp_path / "stats.json",
+        lambda: {"periods": len(local.records)},
+        local.records,
+        plant.events,
+        fine=tmp_path / "fine.csv",
+        plant=sc.plant(),
+        reference=sc.reference,
+        timing=sc.config.timing,
+        steps=sc.config.timing.steps(duration),
     )
     NT = sc.config.timing.NT
     for k in range(1, local.periods + 1):  # the adapter's waits: one period at a time
@@ -118,7 +107,16 @@ def test_the_journal_writes_the_rows_at_once_and_the_fine_rows_in_a_long_wait(
     sc = load_scenario("experiment")
     local, plant = local_session(sc, duration=2.0)
     link = Link(local, remote_session(sc), plant)
-    journal = _journal(tmp_path, sc, local, plant, 2.0)
+    journal = LocalJournal(
+        *(tmp_path / "log.csv", tmp_path / "t.csv", tmp_path / "s.json", dict),
+        local.records,
+        plant.events,
+        fine=tmp_path / "fine.csv",
+        plant=sc.plant(),
+        reference=sc.reference,
+        timing=sc.config.timing,
+        steps=sc.config.timing.steps(2.0),
+    )
     link.run(until=sc.config.timing.NT + 1e-6)  # period 0 closed, 1 begun
     assert journal.idle(0.001, True) and len(_rows(tmp_path / "log.csv")) == 1
     assert not journal.idle(1.0, True)  # the packet of period 1 is awaited
@@ -142,7 +140,17 @@ def test_fine_rows_written_in_parts_under_load_are_the_same_bytes(tmp_path: Path
     local, plant = local_session(sc, duration=duration)
     link = Link(local, remote_session(sc), plant)
     ticks = iter(range(10**9))
-    journal = _journal(tmp_path, sc, local, plant, duration, clock=lambda: 0.1 * next(ticks))
+    journal = LocalJournal(
+        *(tmp_path / "log.csv", tmp_path / "t.csv", tmp_path / "s.json", dict),
+        local.records,
+        plant.events,
+        fine=tmp_path / "fine.csv",
+        plant=sc.plant(),
+        reference=sc.reference,
+        timing=sc.config.timing,
+        steps=sc.config.timing.steps(duration),
+        clock=lambda: 0.1 * next(ticks),
+    )
     NT, spp = sc.config.timing.NT, sc.config.timing.steps_per_period
     parts = []
     for k in range(1, local.periods + 1):
