@@ -131,39 +131,6 @@ def test_the_journal_writes_the_rows_at_once_and_the_fine_rows_in_a_long_wait(
     assert len(_rows(tmp_path / "fine.csv")) == 3 * sc.config.timing.steps_per_period
 
 
-def test_fine_rows_written_in_parts_under_load_are_the_same_bytes(tmp_path: Path) -> None:
-    """A slow machine (a clock that runs 0.1 s per reading: half a millisecond a fine row
-    after the first period) and short waits: each wait takes a few rows, and the fine log is
-    still the rebuild's, byte for byte."""
-    sc = load_scenario("experiment")
-    duration = 2.0
-    local, plant = local_session(sc, duration=duration)
-    link = Link(local, remote_session(sc), plant)
-    ticks = iter(range(10**9))
-    journal = LocalJournal(
-        *(tmp_path / "log.csv", tmp_path / "t.csv", tmp_path / "s.json", dict),
-        local.records,
-        plant.events,
-        fine=tmp_path / "fine.csv",
-        plant=sc.plant(),
-        reference=sc.reference,
-        timing=sc.config.timing,
-        steps=sc.config.timing.steps(duration),
-        clock=lambda: 0.1 * next(ticks),
-    )
-    NT, spp = sc.config.timing.NT, sc.config.timing.steps_per_period
-    parts = []
-    for k in range(1, local.periods + 1):
-        link.run(until=k * NT - 1e-6)
-        while journal.idle(0.02, False):
-            parts.append(len(_rows(tmp_path / "fine.csv")))
-    report = link.run()
-    journal.close(complete=True, reason="finished")
-    assert any(n % spp for n in parts), "some waits should end inside a period"
-    old_fine_log(tmp_path / "old-fine.csv", sc, report, duration)
-    assert (tmp_path / "fine.csv").read_bytes() == (tmp_path / "old-fine.csv").read_bytes()
-
-
 # -- the processes, killed ---------------------------------------------------------------------
 
 
@@ -202,9 +169,8 @@ def test_a_local_killed_mid_run_leaves_every_period_but_the_last_two(tmp_path: P
         float(row["t"]), float(row["y"])
     fine = np.loadtxt(tmp_path / "l.fine.csv", delimiter=",", skiprows=1, ndmin=2)
     spp = sc.config.timing.steps_per_period
-    # Whole periods, and under load the part of the next one written so far.
-    assert fine.shape[1] == 4 and (n - 2) * spp <= fine.shape[0] <= n * spp
-    assert np.all(np.diff(fine[:, 0]) > 0)
+    assert fine.shape[1] == 4 and fine.shape[0] % spp == 0
+    assert n - 2 <= fine.shape[0] // spp <= n
 
 
 @rt.realtime

@@ -6,12 +6,10 @@ adapter's waits (:meth:`LocalJournal.idle`), writes for each one a complete row 
 as it closed, and its rows of the fine log (``t,r,y,u`` at the basic period, from the
 simulated plant's actuation events of that period: :class:`FineLog`) in a wait long enough
 for them, at the latest once the next period closed too. Every file is flushed after each
-write and fsynced every ``sync_every`` wall seconds; the stats JSON is written atomically as
-the journal opens, and again at that interval, with ``"complete": false, "reason":
-"running"``. After a SIGKILL the log
+write and fsynced every ``sync_every`` wall seconds; the stats JSON is rewritten atomically at
+the same interval with ``"complete": false, "reason": "running"``. After a SIGKILL the log
 and the trace hold every period but the current one (and, within microseconds of a period's
-end, the one just closed), the fine log every period but the last one or two (under load
-a period's fine rows are written in parts, so it may end inside a period), and all parse.
+end, the one just closed), the fine log every period but the last one or two, and all parse.
 
 A period's row is final when the period closes: the actuator takes a control packet of
 period k only during period k (an older one is refused as late), so the record's ``tau``,
@@ -97,16 +95,9 @@ class FineLog:
 
     def period(self, k: int, events: Sequence[tuple[float, float]]) -> None:
         """Write the rows of sensor period ``k`` (every event up to its end is in ``events``)."""
-        self.rows(k, events, 0, self._timing.steps_per_period)
-
-    def rows(self, k: int, events: Sequence[tuple[float, float]], lo: int, hi: int) -> int:
-        """Write rows ``lo .. hi - 1`` of sensor period ``k`` (the rows before ``lo`` are
-        written, so that the periods' rows come in order); returns the period's rows (fewer
-        in the run's last period)."""
         spp, sim, e = self._timing.steps_per_period, self._sim, self._e
-        end = min((k + 1) * spp, self._steps)
         lines = []
-        for t in np.arange(k * spp + lo, min(k * spp + hi, end), dtype=np.float64):
+        for t in np.arange(k * spp, min((k + 1) * spp, self._steps), dtype=np.float64):
             t = t * self._timing.t
             while e < len(events) and events[e][0] <= t:
                 sim.write(events[e][1], events[e][0])
@@ -116,7 +107,6 @@ class FineLog:
             lines.append(",".join(f"{v:.9g}" for v in (t, r, y, sim.u)) + "\n")
         self._e = e
         self.f.write("".join(lines))
-        return end - k * spp
 
 
 class LocalJournal:
@@ -186,16 +176,11 @@ class LocalJournal:
             self._fine = FineLog(self._open(fine, None), plant, reference, timing, steps)
         self._rows_written = 0  # periods in the log and the trace
         self._fine_written = 0  # periods written whole (the fine log too)
-        self._typical = 0.0  # wall s a fine row takes (moving average)
-        self._fine_row = 0  # fine rows of the next period to write already written
-        self._timing_rows = timing.steps_per_period if timing is not None else 1
+        self._typical = 0.0  # wall s a period's fine rows take (moving average)
         self._synced = clock()
         self._closed = False
         self.flush()
         self._syncer = Syncer(stats, self._files)
-        # At once, before the first deadline: a local killed at any time leaves a stats file
-        # that says it did not finish.
-        self._syncer.submit(stats_text(stats_of(), complete=False, reason="running"))
 
     def _open(self, path: str | Path, header: Sequence[str] | None) -> IO[str]:
         f = open(path, "w", newline="", encoding="utf-8")
@@ -221,65 +206,41 @@ class LocalJournal:
         self._log.flush()
         self._trace.flush()
 
-    def write_next(self, most: int | None = None) -> int:
+    def write_next(self) -> None:
         """Write the rows of the next closed period (its fine rows with the log's and the
-        trace's; with ``most``, at most that many of its fine rows, the next ones) and flush;
-        returns how many fine rows."""
+        trace's) and flush."""
         self.write_rows()
-        n = 0
         if self._fine is not None:
-            lo = self._fine_row
-            hi = lo + (self._timing_rows if most is None else most)
-            rows = self._fine.rows(self._records[self._fine_written].k, self._events, lo, hi)
+            self._fine.period(self._records[self._fine_written].k, self._events)
             self._fine.f.flush()
-            n = min(hi, rows) - lo
-            self._fine_row = min(hi, rows)
-            if self._fine_row < rows:
-                return n
         self._fine_written += 1
-        self._fine_row = 0
-        return n
 
     def idle(self, rem: float, awaiting: bool) -> bool:
         """Work for a wait of ``rem`` wall s before the next deadline (``awaiting``: the
         current period's control packet has not come yet). Returns whether it did some.
 
         The log's and the trace's rows of a closed period are written at the first call (a
-        few tens of microseconds). The fine rows (milliseconds a period) wait for a call
-        without a packet awaited and with a wait of at least ``margin``; such a call writes
-        as many of them as take a quarter of the wait at their usual time per row. Once a
-        second period has closed they no longer wait for the packet and take the whole wait
-        but ``margin`` (a write right before a deadline would make it late). Under load,
-        when a period's rows no longer fit in a wait, they are written in parts.
+        few tens of microseconds). The fine rows (milliseconds) wait for a call without a
+        packet awaited and with a wait of at least ``margin`` or 4 times their usual write
+        time; once a second period has closed they no longer wait for the packet, but
+        still for such a wait (a write right before a deadline would make it late).
         """
         if rem <= 0:
             return False
         if self._rows_written < len(self._records):
             self.write_rows()
             return True
+        roomy = rem >= max(self._margin, 4 * self._typical)
+        long_enough = not awaiting and roomy
         t0 = self._clock()
-        # One period behind: the fine rows that take a quarter of the wait at their usual
-        # time per row, with no packet awaited. Two behind (packets lost): no longer wait for
-        # a packet, and use the wait but the margin before the next deadline, which the
-        # write must not make late. Under load, when a period's rows no longer fit, they are
-        # written in parts.
-        behind = self.pending
-        if rem >= self._margin and (behind >= 2 or (behind == 1 and not awaiting)):
-            share = rem - self._margin if behind >= 2 else rem / 4
-            fit = (
-                self._timing_rows
-                if self._fine is None or self._typical == 0
-                else int(share / self._typical)
-            )
-            if fit >= 1:
-                n = self.write_next(fit)
-                if n:
-                    dt = (self._clock() - t0) / n
-                    self._typical = dt if self._typical == 0 else 0.9 * self._typical + 0.1 * dt
-                return True
-        # The stats only need the margin (the fsync and the file are the helper thread's):
-        # under load the fine rows' typical write time must not starve them.
-        if not awaiting and rem >= self._margin and t0 - self._synced >= self._sync_every:
+        # Two periods behind (packets lost): no longer wait for a packet, but still for room
+        # before the next deadline, which the write must not make late.
+        if (self.pending >= 2 and roomy) or (self.pending == 1 and long_enough):
+            self.write_next()
+            dt = self._clock() - t0
+            self._typical = dt if self._typical == 0 else 0.9 * self._typical + 0.1 * dt
+            return True
+        if long_enough and t0 - self._synced >= self._sync_every:
             self._synced = t0
             self._syncer.submit(stats_text(self._stats_of(), complete=False, reason="running"))
             return True
