@@ -45,7 +45,7 @@ class PD:
 
     def slot(self, j: int, u_pi: float, u_pi_prev: float) -> float:
         """Action of fast slot ``j`` of a sensor period whose PI action is ``u_pi``."""
-        return self._now * u_pi - self._before * (u_pi_prev if j == 0 else u_pi)
+        return self.action(u_pi, u_pi_prev if j == 0 else u_pi)
 
 
 def fast_actions(pd: PD, u_pi: float, u_pi_prev: float, N: int) -> list[float]:
