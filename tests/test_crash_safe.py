@@ -131,6 +131,49 @@ def test_the_journal_writes_the_rows_at_once_and_the_fine_rows_in_a_long_wait(
     assert len(_rows(tmp_path / "fine.csv")) == 3 * sc.config.timing.steps_per_period
 
 
+def test_the_journal_times_the_fine_rows_on_cpu_so_a_preempted_write_does_not_stall_them(
+    tmp_path: Path,
+) -> None:
+    """A loaded machine: every write is preempted for 250 ms of wall time (the wall clock
+    jumps in it), but costs its real CPU time (a few ms for a period's fine rows). The fine
+    rows still go out in the next 50 ms waits, and the stats are on disk, ``running``, from
+    the journal's opening. Timed on the wall clock, the first write would have made the rows
+    wait for a 1 s wait, which no fast period of this scenario gives, to the end of the run."""
+    sc = load_scenario("experiment")
+    local, plant = local_session(sc, duration=4.0)
+    link = Link(local, remote_session(sc), plant)
+    wall = [0.0]
+
+    def preempted() -> float:
+        wall[0] += 0.25
+        return wall[0]
+
+    journal = LocalJournal(
+        *(tmp_path / "log.csv", tmp_path / "t.csv", tmp_path / "s.json"),
+        lambda: {"periods": len(local.records)},
+        local.records,
+        plant.events,
+        fine=tmp_path / "fine.csv",
+        plant=sc.plant(),
+        reference=sc.reference,
+        timing=sc.config.timing,
+        steps=sc.config.timing.steps(4.0),
+        clock=preempted,
+    )
+    rt.wait_for(lambda: (tmp_path / "s.json").exists(), 10)  # the helper thread writes it
+    assert json.loads((tmp_path / "s.json").read_text()) == {
+        "periods": 0, "complete": False, "reason": "running"
+    }  # fmt: skip
+    NT = sc.config.timing.NT
+    for k in range(1, local.periods):
+        link.run(until=k * NT + 1e-6)  # period k - 1 closed
+        assert journal.idle(0.05, False)  # the rows
+        assert journal.idle(0.05, False) and journal.pending == 0, k  # the fine rows
+    spp = sc.config.timing.steps_per_period
+    assert len(_rows(tmp_path / "fine.csv")) == (local.periods - 1) * spp
+    journal.close(complete=False, reason="interrupted (SIGTERM)")
+
+
 # -- the processes, killed ---------------------------------------------------------------------
 
 

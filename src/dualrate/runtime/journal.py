@@ -6,8 +6,9 @@ adapter's waits (:meth:`LocalJournal.idle`), writes for each one a complete row 
 as it closed, and its rows of the fine log (``t,r,y,u`` at the basic period, from the
 simulated plant's actuation events of that period: :class:`FineLog`) in a wait long enough
 for them, at the latest once the next period closed too. Every file is flushed after each
-write and fsynced every ``sync_every`` wall seconds; the stats JSON is rewritten atomically at
-the same interval with ``"complete": false, "reason": "running"``. After a SIGKILL the log
+write and fsynced every ``sync_every`` wall seconds; the stats JSON is written atomically as
+the journal opens, and again at that interval, with ``"complete": false, "reason":
+"running"``. After a SIGKILL the log
 and the trace hold every period but the current one (and, within microseconds of a period's
 end, the one just closed), the fine log every period but the last one or two, and all parse.
 
@@ -142,6 +143,9 @@ class LocalJournal:
         Least wall seconds before the next deadline for the journal to write in the wait.
     clock : callable
         Wall clock, s (monotonic).
+    cpu : callable
+        The calling thread's CPU clock, s, which times the fine rows' writes: a write the
+        scheduler preempted takes longer on the wall clock, not on this one.
     """
 
     def __init__(
@@ -161,11 +165,12 @@ class LocalJournal:
         sync_every: float = 1.0,
         margin: float = 0.005,
         clock: Callable[[], float] = time.monotonic,
+        cpu: Callable[[], float] = time.thread_time,
     ) -> None:
         self.stats_path = stats
         self._stats_of = stats_of
         self._records, self._events = records, events
-        self._sync_every, self._margin, self._clock = sync_every, margin, clock
+        self._sync_every, self._margin, self._clock, self._cpu = sync_every, margin, clock, cpu
         self._files: list[IO[str]] = []
         self._log = self._open(log, LOG_COLUMNS)
         self._trace = self._open(trace, TRACE_COLUMNS)
@@ -176,11 +181,14 @@ class LocalJournal:
             self._fine = FineLog(self._open(fine, None), plant, reference, timing, steps)
         self._rows_written = 0  # periods in the log and the trace
         self._fine_written = 0  # periods written whole (the fine log too)
-        self._typical = 0.0  # wall s a period's fine rows take (moving average)
+        self._typical = 0.0  # CPU s a period's fine rows take (moving average)
         self._synced = clock()
         self._closed = False
         self.flush()
         self._syncer = Syncer(stats, self._files)
+        # At once, before the first deadline: a local killed at any time leaves a stats file
+        # that says it did not finish.
+        self._syncer.submit(stats_text(stats_of(), complete=False, reason="running"))
 
     def _open(self, path: str | Path, header: Sequence[str] | None) -> IO[str]:
         f = open(path, "w", newline="", encoding="utf-8")
@@ -220,10 +228,14 @@ class LocalJournal:
         current period's control packet has not come yet). Returns whether it did some.
 
         The log's and the trace's rows of a closed period are written at the first call (a
-        few tens of microseconds). The fine rows (milliseconds) wait for a call without a
-        packet awaited and with a wait of at least ``margin`` or 4 times their usual write
-        time; once a second period has closed they no longer wait for the packet, but
-        still for such a wait (a write right before a deadline would make it late).
+        few tens of microseconds). The fine rows (a fraction of a millisecond a period) wait
+        for a call without a packet awaited and with a wait of at least ``margin`` or 4
+        times their usual write time; once a second period has closed they no longer wait
+        for the packet, but still for such a wait (a write right before a deadline would
+        make it late). Their usual time is CPU time: on the wall clock a write the scheduler
+        preempted once would count as a long one, and under load the rows would then wait
+        for a wait that never comes. The running stats need only ``margin`` (the file and
+        its fsync are the helper thread's).
         """
         if rem <= 0:
             return False
@@ -231,16 +243,16 @@ class LocalJournal:
             self.write_rows()
             return True
         roomy = rem >= max(self._margin, 4 * self._typical)
-        long_enough = not awaiting and roomy
-        t0 = self._clock()
         # Two periods behind (packets lost): no longer wait for a packet, but still for room
         # before the next deadline, which the write must not make late.
-        if (self.pending >= 2 and roomy) or (self.pending == 1 and long_enough):
+        if (self.pending >= 2 and roomy) or (self.pending == 1 and roomy and not awaiting):
+            c0 = self._cpu()
             self.write_next()
-            dt = self._clock() - t0
+            dt = self._cpu() - c0
             self._typical = dt if self._typical == 0 else 0.9 * self._typical + 0.1 * dt
             return True
-        if long_enough and t0 - self._synced >= self._sync_every:
+        t0 = self._clock()
+        if not awaiting and rem >= self._margin and t0 - self._synced >= self._sync_every:
             self._synced = t0
             self._syncer.submit(stats_text(self._stats_of(), complete=False, reason="running"))
             return True
