@@ -226,3 +226,32 @@ def test_security_basic256sha256_sign_and_encrypt(
         assert twin.writes == 1
     finally:
         twin.stop()
+
+
+def test_writes_given_up_on_when_the_link_drops_leave_no_traceback(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    """The twin SIGKILLed with three writes unanswered: asyncua sets one
+    ``ConnectionResetError`` on each of their futures. The first one read raises
+    ``PlantIOError`` (``disconnected``); the others are let go of without asyncio's "Future
+    exception was never retrieved" traceback on stderr when they are collected."""
+    import gc
+
+    plant = OpcUaPlant(PlantIOConfig(kind="opcua", url="opc.tcp://127.0.0.1:4840"), timeout=0.5)
+    loop = asyncio.new_event_loop()
+    plant._loop = loop
+    reset = ConnectionResetError(104, "Connection reset by peer")
+    for _ in range(3):
+        future = loop.create_future()
+        future.set_exception(reset)
+        plant._pending.append((future, time.monotonic() + 0.5))
+    caplog.set_level("ERROR", logger="asyncio")
+    with pytest.raises(PlantIOError) as err:
+        plant.flush()
+    assert err.value.kind == "disconnected"
+    assert plant._pending == []
+    plant.close()
+    assert loop.is_closed()
+    del future, reset, err  # their tracebacks hold the frames that held the futures
+    gc.collect()
+    assert not [r for r in caplog.records if "never retrieved" in r.getMessage()]

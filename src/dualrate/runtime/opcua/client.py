@@ -38,6 +38,7 @@ import logging
 import os
 import sys
 import time
+from collections.abc import Iterable
 from typing import Any
 
 from asyncua import Client, ua
@@ -219,6 +220,7 @@ class OpcUaPlant:
                 self.flush()
             except PlantIOError:
                 pass  # closing anyway
+        _forget(f for f, _ in self._pending)
         self._pending = []
         loop, client = self._loop, self._client
         self._loop = self._client = None
@@ -277,6 +279,7 @@ class OpcUaPlant:
                 data = await asyncio.wait_for(future, max(0.0, deadline - time.monotonic()))
                 codes = self._results(self._protocol(), data, ua.WriteResponse)
             except Exception as exc:
+                _forget(f for f, _ in pending[i + 1 :])
                 raise _fault(exc, "write (answered at a later request)", self.timeout) from None
             _check(codes[0], f"write {self.config.u_node}")
 
@@ -345,6 +348,20 @@ class OpcUaPlant:
         """Wait for the answers to the writes sent; :class:`PlantIOError` if one was refused."""
         if self._pending:
             self._run(self._acknowledged(wait=True), "write")
+
+
+def _forget(futures: Iterable[asyncio.Future[Any]]) -> None:
+    """Let go of the answers of writes given up on (a fault came first): one that came is
+    marked retrieved, one still awaited is cancelled. When the connection drops, asyncua sets
+    its error on every request awaited; a future dropped with its error unread would have
+    asyncio print "Future exception was never retrieved" and a traceback on stderr when it is
+    collected, a fault already counted told again."""
+    for f in futures:
+        if f.done():
+            if not f.cancelled():
+                f.exception()
+        else:
+            f.cancel()
 
 
 def _fault(exc: BaseException, what: str, timeout: float) -> PlantIOError:
