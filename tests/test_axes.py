@@ -5,7 +5,11 @@ The real-time runs are in ``test_runtime_axes.py``."""
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
+import subprocess
+import sys
+import time
 from importlib import resources
 from pathlib import Path
 
@@ -17,7 +21,7 @@ from dualrate.cli import main
 from dualrate.errors import InputError
 from dualrate.network.realisation import Realisation
 from dualrate.runtime import protocol as P
-from dualrate.runtime.experiment_axes import path_error, relay_seeds
+from dualrate.runtime.experiment_axes import path_error, relay_seeds, start_together
 from dualrate.runtime.fingerprint import Fingerprint
 from dualrate.runtime.impairment import Impairer, link_impairments
 from dualrate.runtime.plant_io import trajectory
@@ -172,3 +176,53 @@ def test_local_start_at_in_the_past_is_one_line_and_exit_2(
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("dualrate local: error: --start-at: start_at: the instant passed")
+
+
+@pytest.mark.parametrize(
+    ("given", "why"),
+    [
+        ("soon\n", "--start-at: stdin: not a number"),
+        ("1.0\n", "--start-at: start_at: the instant passed"),
+    ],
+)
+def test_local_start_at_stdin_says_ready_then_takes_the_instant_or_one_line_and_exit_2(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    given: str,
+    why: str,
+) -> None:
+    """``--start-at -``: ``ready`` on stdout once set up, then the instant is read from stdin;
+    a line that is not a finite number, or an instant that has passed, is one error line."""
+    monkeypatch.setattr("sys.stdin", io.StringIO(given))
+    files = ["--log", str(tmp_path / "l.csv"), "--stats", str(tmp_path / "l.json")]
+    code = main(["local", "--scenario", "lissajous", "--axis", "y", "--remote", "127.0.0.1:9",
+                 "--insecure", "--duration", "1", "--start-at", "-", *files])  # fmt: skip
+    assert code == 2
+    out, err = capsys.readouterr()
+    assert out == "dualrate local: ready\n"
+    assert err.strip().splitlines()[-1].startswith(f"dualrate local: error: {why}")
+
+
+def test_the_locals_of_two_axes_get_their_instant_once_both_are_ready(tmp_path: Path) -> None:
+    """``start_together``: a local that takes 2 s to set up (twice the lead) gets, as the one
+    that was ready at once, an instant ``lead`` s after it said ready; an instant fixed at the
+    launch would have passed."""
+    echo = "import sys, time; time.sleep({}); print('dualrate local: ready', flush=True); "
+    echo += "print(sys.stdin.readline().strip())"
+    procs = {
+        a: subprocess.Popen(
+            [sys.executable, "-c", echo.format(delay)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+        )  # fmt: skip
+        for a, delay in (("x", 0.0), ("y", 2.0))
+    }
+    launched = time.monotonic()
+    start_at = start_together(procs, {a: tmp_path / f"{a}.err" for a in procs}, 1.0)
+    assert start_at >= launched + 2.0 + 1.0
+    for p in procs.values():
+        assert p.stdout is not None and p.wait(30) == 0
+        assert float(p.stdout.read().strip()) == pytest.approx(start_at, abs=1e-6)
+        p.stdout.close()

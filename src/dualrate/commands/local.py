@@ -17,6 +17,25 @@ from dualrate.runtime.dashboard.options import add_dashboard_arguments
 from dualrate.runtime.keys import add_key_arguments, key_from_args
 from dualrate.strategies import STRATEGIES, get
 
+READY = -math.inf
+"""``--start-at -``: the instant comes on stdin once the local is set up."""
+
+
+def _instant(text: str) -> float:
+    """``--start-at``: a finite instant, or ``-`` (:data:`READY`)."""
+    return READY if text == "-" else opt.finite(text)
+
+
+def _instant_from_stdin() -> float:
+    """Say ``ready`` on stdout, then read the instant of scenario time 0 from stdin (the
+    experiment that started the locals of several axes gives it once all are set up)."""
+    print("dualrate local: ready", flush=True)
+    line = sys.stdin.readline()
+    try:
+        return opt.finite(line.strip())
+    except argparse.ArgumentTypeError as exc:
+        raise InputError("--start-at", "stdin", f"{exc} (got {line.strip()!r})") from None
+
 
 def register(sub: Any) -> None:
     p = sub.add_parser(
@@ -63,10 +82,11 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--start-at",
-        type=opt.finite,
+        type=_instant,
         default=None,
         help="CLOCK_MONOTONIC instant (s) of scenario time 0, so that the locals of several "
-        "axes share one clock (default: as soon as the local is set up)",
+        "axes share one clock; '-': once set up, print 'dualrate local: ready' on stdout and "
+        "read the instant from stdin (default: as soon as the local is set up)",
     )
     p.add_argument(
         "--seed",
@@ -193,6 +213,8 @@ def run(args: argparse.Namespace) -> int:
         start_at=args.start_at,
     )
     sched = enter_realtime(args.rt_priority)
+    if args.start_at == READY:
+        node.start_at = args.start_at = _instant_from_stdin()
     if args.start_at is not None and args.start_at <= time.monotonic():
         late = time.monotonic() - args.start_at
         raise InputError("--start-at", "start_at", f"the instant passed {late:.3f} s ago")

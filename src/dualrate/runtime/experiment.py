@@ -17,20 +17,18 @@ from __future__ import annotations
 
 import csv
 import json
-import select
 import signal
 import subprocess
-import sys
-import time
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any, TypeVar
+from typing import Any, TypeVar
 
 import numpy as np
 
 from dualrate.network.realisation import Realisation
+from dualrate.runtime.children import ChildError, Children, _last_line, _read_address
 from dualrate.runtime.keys import write_key
 from dualrate.scenarios import load_scenario
 from dualrate.simulate.result import SimulationResult
@@ -41,10 +39,6 @@ NETWORKED = ("dd-np", "dd-p", "di-p")
 T = TypeVar("T")
 
 
-class ChildError(RuntimeError):
-    """A child process failed; the message names it and quotes its last stderr line."""
-
-
 class Interrupted(KeyboardInterrupt):
     """The experiment was stopped by ``signal`` (``"SIGINT"``, ``"SIGTERM"``); ``runs``
     are the runs that had finished."""
@@ -52,69 +46,6 @@ class Interrupted(KeyboardInterrupt):
     def __init__(self, signal: str, runs: dict[str, Any]) -> None:
         super().__init__(signal)
         self.signal, self.runs = signal, runs
-
-
-class Children:
-    """The child processes of an experiment; :meth:`stop_all` ends every one of them."""
-
-    def __init__(self) -> None:
-        self.procs: list[tuple[str, subprocess.Popen[str], IO[str]]] = []
-
-    def start(self, name: str, args: Sequence[str], err_path: Path) -> subprocess.Popen[str]:
-        err = open(err_path, "w")
-        p = subprocess.Popen(
-            [sys.executable, "-m", "dualrate.cli", *args],
-            stdout=subprocess.PIPE,
-            stderr=err,
-            text=True,
-            start_new_session=True,  # Ctrl-C reaches the parent only; it shuts children down
-        )
-        self.procs.append((name, p, err))
-        return p
-
-    def stop(self, p: subprocess.Popen[str], timeout: float = 5.0) -> int:
-        """SIGTERM, then SIGKILL after ``timeout`` s; returns the exit code."""
-        if p.poll() is None:
-            p.send_signal(signal.SIGTERM)
-            try:
-                p.wait(timeout)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait(timeout)
-        return int(p.returncode)
-
-    def stop_all(self) -> None:
-        for _, p, err in reversed(self.procs):
-            self.stop(p)
-            if p.stdout is not None:
-                p.stdout.close()
-            err.close()
-        self.procs.clear()
-
-
-def _read_address(name: str, p: subprocess.Popen[str], err_path: Path, timeout: float) -> str:
-    """The ``HOST:PORT`` a child prints as ``... listening on HOST:PORT...`` on its first line."""
-    assert p.stdout is not None
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        ready, _, _ = select.select([p.stdout], [], [], 0.1)
-        if ready:
-            line = p.stdout.readline()
-            if "listening on " in line:
-                return line.split("listening on ", 1)[1].split()[0].rstrip(",")
-            if line == "":
-                break
-        if p.poll() is not None:
-            break
-    raise ChildError(f"{name} did not start: {_last_line(err_path)}")
-
-
-def _last_line(path: Path) -> str:
-    try:
-        lines = [s for s in path.read_text().splitlines() if s.strip()]
-    except OSError:
-        return "(no stderr)"
-    return lines[-1] if lines else "(no stderr)"
 
 
 @dataclass(frozen=True)

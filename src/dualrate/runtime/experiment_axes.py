@@ -4,14 +4,15 @@ control system (``dualrate experiment --scenario lissajous``).
 Per strategy, :func:`run_axes_one` starts **one remote** serving both plant ids
 (``remote --axes x,y``: plant 1 is the X axis, plant 2 the Y axis), **one impairment relay
 per axis** in front of it, and **one local per axis** (``local --axis A``), both anchored on
-the same ``CLOCK_MONOTONIC`` instant (``--start-at``), so that the two axes run on one clock:
-their periods begin at the same instants. The relay of axis ``i`` (0 for X, 1 for Y) is seeded
+the same ``CLOCK_MONOTONIC`` instant, so that the two axes run on one clock: their periods
+begin at the same instants. The instant is given once both are set up
+(:func:`start_together`, ``--start-at -``). The relay of axis ``i`` (0 for X, 1 for Y) is seeded
 ``seed`` when the scenario's axes share one network (``[axes] network = "shared"``: the same
 losses and delays on both axes, as one packet per period would see) and ``seed + i`` when they
 are independent (the seeds a single relay would give its flows 0 and 1); the sensor of axis
 ``i`` always draws from ``seed + i``. With SCHED_FIFO the remote and the relays run at
 ``rt_priority`` and the locals one above (:func:`local_priority`). The pieces are
-:mod:`dualrate.runtime.experiment`'s: :class:`~dualrate.runtime.experiment.Children`,
+:mod:`dualrate.runtime.experiment`'s: :class:`~dualrate.runtime.children.Children`,
 :class:`~dualrate.runtime.experiment.Run` (one per axis, ``DIR/<strategy>/<axis>/``),
 :func:`~dualrate.runtime.experiment.load_result` and :func:`~dualrate.runtime.experiment.figures`.
 
@@ -36,25 +37,21 @@ from typing import Any
 import numpy as np
 
 from dualrate.metrics import relative_index
-from dualrate.runtime.experiment import (
-    ChildError,
-    Children,
-    Run,
-    _last_line,
-    _read_address,
-    figures,
-    load_result,
-    run_each,
-)
+from dualrate.runtime.children import ChildError, Children, _last_line, _read_address, _read_line
+from dualrate.runtime.experiment import Run, figures, load_result, run_each
 from dualrate.runtime.keys import write_key
 from dualrate.scenarios import Scenario, load_scenario
 from dualrate.scenarios.axes import AXIS_PLANT_IDS, axes_of, axis_scenario
 from dualrate.simulate.result import SimulationResult
 from dualrate.summary import summarise
 
-START_LEAD = 3.0
-"""Wall seconds from the locals' launch to their common scenario time 0 (``--start-at``):
-enough for both to import and set up on a loaded machine."""
+START_LEAD = 1.0
+"""Wall seconds from the moment every local said it is set up (``--start-at -``) to their
+common scenario time 0: enough to hand each the instant on stdin, and for it to open its
+outputs, on a loaded machine."""
+
+READY_TIMEOUT = 120.0
+"""Wall seconds a local may take to import and set up before the experiment gives up."""
 
 LocalArgs = Callable[[str], Sequence[str]]
 """Extra ``dualrate local`` arguments of one axis (the hook for a plant-I/O driver per axis)."""
@@ -139,13 +136,12 @@ def run_axes_one(
             relay_args.append("--no-impairment")
         relays[a] = children.start(f"relay {a}", relay_args, run.path("relay.err"))
         addrs[a] = _read_address(f"relay {a}", relays[a], run.path("relay.err"), 30.0)
-    start_at = time.monotonic() + lead
     locals_: dict[str, subprocess.Popen[str]] = {}
     for i, a in enumerate(axes):
         run = runs[a]
         args = [
             "local", *common, *rt_local, *keyed, "--strategy", strategy, "--remote", addrs[a],
-            "--axis", a, "--plant-id", str(AXIS_PLANT_IDS[a]), "--start-at", f"{start_at:.6f}",
+            "--axis", a, "--plant-id", str(AXIS_PLANT_IDS[a]), "--start-at", "-",
             "--duration", f"{duration:g}", "--seed", str(seed + i),
             "--log", str(run.path("log.csv")), "--stats", str(run.path("local.json")),
             "--trace", str(run.path("trace.csv")),
@@ -153,7 +149,8 @@ def run_axes_one(
               ["--plant-io", "opcua", "--opcua-url", url, "--opcua-axis", a]),
             *([] if local_args is None else local_args(a)),
         ]  # fmt: skip
-        locals_[a] = children.start(f"local {a}", args, run.path("local.err"))
+        locals_[a] = children.start(f"local {a}", args, run.path("local.err"), stdin=True)
+    start_at = start_together(locals_, {a: runs[a].path("local.err") for a in axes}, lead)
     for a, p in locals_.items():
         wait = max(1.0, start_at - time.monotonic()) + duration * time_scale + 120.0
         try:
@@ -178,6 +175,27 @@ def run_axes_one(
             twin_log = folder / "twin.csv"
             fine_log_of_run(runs[a].folder, axis_scenario(sc, a), duration, twin=twin_log, axis=a)
     return runs
+
+
+def start_together(
+    locals_: dict[str, subprocess.Popen[str]], errs: dict[str, Path], lead: float
+) -> float:
+    """Wait until every local (``--start-at -``) said it is set up, then give each the
+    instant of scenario time 0, ``lead`` s from now, on its stdin; returns the instant. A
+    local that exits or takes over :data:`READY_TIMEOUT` s raises :class:`ChildError`. On a
+    loaded machine a local can take seconds to import: an instant fixed before the launch
+    could pass before it is ready."""
+    for a, p in locals_.items():
+        _read_line(f"local {a}", p, errs[a], "dualrate local: ready", READY_TIMEOUT)
+    start_at = time.monotonic() + lead
+    for a, p in locals_.items():
+        assert p.stdin is not None
+        try:
+            p.stdin.write(f"{start_at:.6f}\n")
+            p.stdin.close()
+        except BrokenPipeError:
+            raise ChildError(f"local {a} exited: {_last_line(errs[a])}") from None
+    return start_at
 
 
 def path_error(x: np.ndarray, y: np.ndarray, x_nom: np.ndarray, y_nom: np.ndarray) -> float:
