@@ -34,7 +34,7 @@ def _instant_from_stdin() -> float:
     try:
         return opt.finite(line.strip())
     except argparse.ArgumentTypeError as exc:
-        raise InputError("--start-at", "stdin", f"{exc} (got {line.strip()!r})") from None
+        raise InputError("--start-at", "stdin", str(exc)) from None
 
 
 def register(sub: Any) -> None:
