@@ -141,6 +141,21 @@ def test_opcua_without_a_url_is_one_line_and_exit_2(
     assert err.count("\n") == 1 and "--opcua-url: url: required" in err
 
 
+@pytest.mark.parametrize("plant_io", ["opcua", "python:daq_driver:DaqDriver"])
+def test_a_fine_log_of_a_plant_that_is_not_simulated_is_one_line_and_exit_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], plant_io: str
+) -> None:
+    """``--fine-log`` is the simulated plant's response at the basic period: with a real plant
+    it would be the model's, written as the plant's. Refused before anything is written."""
+    args = rt.local_args(tmp_path, f"127.0.0.1:{free_port()}", 1.0)
+    fine = ["--fine-log", str(tmp_path / "fine.csv"), "--opcua-url", "opc.tcp://127.0.0.1:9"]
+    assert main([*args, "--plant-io", plant_io, *fine]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert "error: --fine-log: plant_io: the fine log is the simulated plant's" in err, err
+    assert not (tmp_path / "l.csv").exists() and not (tmp_path / "fine.csv").exists()
+
+
 @pytest.mark.skipif(
     importlib.util.find_spec("dualrate.runtime.opcua") is None,
     reason="the OPC UA client (dualrate.runtime.opcua) is not in this tree yet",

@@ -66,7 +66,10 @@ def register(sub: Any) -> None:
         help="network trace CSV k,lr_lost,rl_lost,tau (default: LOG.trace.csv)",
     )
     p.add_argument(
-        "--fine-log", default=None, help="also write t,r,y,u at the basic period t (CSV)"
+        "--fine-log",
+        default=None,
+        help="also write t,r,y,u at the basic period t (CSV), the simulated plant's (--plant-io "
+        "sim only)",
     )
     p.add_argument(
         "--plant-id",
@@ -181,6 +184,14 @@ def run(args: argparse.Namespace) -> int:
         fail_safe=args.fail_safe,
         opcua_axis=args.opcua_axis,
     )
+    if args.fine_log is not None and io.kind != "sim":
+        raise InputError(
+            "--fine-log",
+            "plant_io",
+            f"the fine log is the simulated plant's response; with --plant-io {io.kind} it "
+            "would be the model's, not the plant's (the log has the plant's y at NT; a "
+            "twin's --log, or simulate --trace with this run's trace, gives the model's)",
+        )
     sock = connect_udp(addr, "--remote")
     plant = guarded_plant(sc, io, time_scale=args.time_scale, mono=time.monotonic, log=stderr_line)
     try:  # before t = 0: the start-up's limit, not the loop's deadline
