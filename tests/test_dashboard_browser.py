@@ -122,11 +122,13 @@ def follow_live_run(
         rt.wait_for(lambda: periods() > 0)
         first, p1 = driver.get_screenshot_as_png(), periods()
         seen["running"] = driver.find_element("id", "status").text
-        # the next periods, however slowly a loaded machine draws them
-        rt.wait_for(lambda: periods() >= p1 + 4, 120)
+        # the next periods, however slowly a loaded machine draws them (or the run's end,
+        # when the page came up late: no later periods to wait for)
+        status = lambda: driver.find_element("id", "status").text  # noqa: E731
+        rt.wait_for(lambda: periods() >= p1 + 4 or status() == "finished", 120)
         second, p2 = driver.get_screenshot_as_png(), periods()
         seen["shots_differ"], seen["periods"] = first != second, (p1, p2)
-        rt.wait_for(lambda: driver.find_element("id", "status").text == "finished", 120)
+        rt.wait_for(lambda: status() == "finished", 120)
         rt.wait_for(lambda: api_state(url) is not None)
         time.sleep(0.5)  # the page's last drawing (one animation frame)
         seen["state"] = api_state(url)
