@@ -228,9 +228,9 @@ class LocalJournal:
         current period's control packet has not come yet). Returns whether it did some.
 
         The log's and the trace's rows of a closed period are written at the first call (a
-        few tens of microseconds). The fine rows (a fraction of a millisecond a period) wait
-        for a call without a packet awaited and with a wait of at least ``margin`` or 4
-        times their usual write time; once a second period has closed they no longer wait
+        few tens of microseconds). The fine rows (milliseconds a period) wait for a
+        call without a packet awaited and with a wait of at least ``margin`` or 4 times
+        their usual write time; once a second period has closed they no longer wait
         for the packet, but still for such a wait (a write right before a deadline would
         make it late). Their usual time is CPU time: on the wall clock a write the scheduler
         preempted once would count as a long one, and under load the rows would then wait

@@ -276,12 +276,15 @@ class OpcUaPlant:
                 self._pending = pending[i:]  # answers come in order: the rest are later
                 return
             try:
-                data = await asyncio.wait_for(future, max(0.0, deadline - time.monotonic()))
-                codes = self._results(self._protocol(), data, ua.WriteResponse)
-            except Exception as exc:
+                try:
+                    data = await asyncio.wait_for(future, max(0.0, deadline - time.monotonic()))
+                    codes = self._results(self._protocol(), data, ua.WriteResponse)
+                except Exception as exc:
+                    raise _fault(exc, "write (answered at a later request)", self.timeout) from None
+                _check(codes[0], f"write {self.config.u_node}")
+            except BaseException:  # a fault, a refused write, or the request's own timeout
                 _forget(f for f, _ in pending[i + 1 :])
-                raise _fault(exc, "write (answered at a later request)", self.timeout) from None
-            _check(codes[0], f"write {self.config.u_node}")
+                raise
 
     async def _read(self, request: Any) -> Any:
         protocol = self._protocol()
