@@ -52,6 +52,18 @@ def test_segments_equal_repeated_steps(linear_plant: Plant) -> None:
     assert_allclose(x_seg, x, rtol=1e-12, atol=1e-15)
 
 
+def test_segments_advance_is_the_products_bit_for_bit(linear_plant: Plant) -> None:
+    """``advance`` takes views made once: every ``n``, the same floats as the products
+    written on the arrays."""
+    seg = Segments.build(linear_plant.discretise(0.001), 40)
+    rng = np.random.default_rng(5)
+    for n in range(41):
+        x, u = rng.normal(size=2), float(rng.normal())
+        y, x1 = seg.advance(x, u, n)
+        assert y.tobytes() == (seg.CA[:n] @ x + seg.CG[:n] * u).tobytes()
+        assert x1.tobytes() == (seg.Apow[n] @ x + seg.Gam[n] * u).tobytes()
+
+
 @pytest.mark.parametrize(
     ("act", "u", "expected"),
     [

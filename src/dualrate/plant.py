@@ -97,10 +97,25 @@ class Segments:
             [tuple(g) for g in self.Gam.tolist()],
         )
 
+    @cached_property
+    def _by_n(
+        self,
+    ) -> tuple[list[FloatArray], list[FloatArray], list[FloatArray], list[FloatArray]]:
+        """``CA[:n]``, ``CG[:n]``, ``Apow[n]`` and ``Gam[n]`` for every ``n``: the views
+        :meth:`advance` takes, made once (indexing a view costs as much as the product)."""
+        m = len(self.Apow)
+        return (
+            [self.CA[:n] for n in range(m)],
+            [self.CG[:n] for n in range(m)],
+            list(self.Apow),
+            list(self.Gam),
+        )
+
     def advance(self, x: FloatArray, u: float, n: int) -> tuple[FloatArray, FloatArray]:
         """Outputs at the ``n`` instants of the interval and the state after it."""
-        y = self.CA[:n] @ x + self.CG[:n] * u
-        return y, self.Apow[n] @ x + self.Gam[n] * u
+        CA, CG, Apow, Gam = self._by_n
+        y = CA[n] @ x + CG[n] * u
+        return y, Apow[n] @ x + Gam[n] * u
 
 
 @dataclass(frozen=True)
