@@ -21,6 +21,7 @@ from dualrate.cli import main
 from dualrate.errors import InputError
 from dualrate.network.realisation import Realisation
 from dualrate.runtime import protocol as P
+from dualrate.runtime.children import Children, _read_line
 from dualrate.runtime.experiment_axes import path_error, relay_seeds, start_together
 from dualrate.runtime.fingerprint import Fingerprint
 from dualrate.runtime.impairment import Impairer, link_impairments
@@ -226,3 +227,21 @@ def test_the_locals_of_two_axes_get_their_instant_once_both_are_ready(tmp_path: 
         assert p.stdout is not None and p.wait(30) == 0
         assert float(p.stdout.read().strip()) == pytest.approx(start_at, abs=1e-6)
         p.stdout.close()
+
+
+def test_a_local_waiting_for_its_instant_ends_when_the_experiment_stops(tmp_path: Path) -> None:
+    """``Children.stop_all`` closes the stdin of a local still waiting for its instant
+    (``--start-at -``): it reads the end, says so in one line and exits 2, instead of taking
+    the SIGTERM (which it handles once running) and the SIGKILL 5 s later."""
+    children = Children()
+    files = ["--log", str(tmp_path / "l.csv"), "--stats", str(tmp_path / "l.json")]
+    args = ["local", "--scenario", "lissajous", "--axis", "x", "--remote", "127.0.0.1:9",
+            "--insecure", "--duration", "1", "--start-at", "-", *files]  # fmt: skip
+    p = children.start("local x", args, tmp_path / "local.err", stdin=True)
+    try:
+        _read_line("local x", p, tmp_path / "local.err", "dualrate local: ready", 120.0)
+    finally:
+        children.stop_all()
+    assert p.returncode == 2
+    err = (tmp_path / "local.err").read_text().strip().splitlines()
+    assert err[-1].startswith("dualrate local: error: --start-at: stdin: not a number")

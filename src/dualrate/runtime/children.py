@@ -52,10 +52,14 @@ class Children:
 
     def stop_all(self) -> None:
         for _, p, err in reversed(self.procs):
+            if p.stdin is not None and not p.stdin.closed:
+                try:  # a local still waiting for its instant reads the end of it and exits
+                    p.stdin.close()
+                except BrokenPipeError:
+                    pass
             self.stop(p)
-            for f in (p.stdin, p.stdout):
-                if f is not None:
-                    f.close()
+            if p.stdout is not None:
+                p.stdout.close()
             err.close()
         self.procs.clear()
 
