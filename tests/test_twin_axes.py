@@ -51,12 +51,14 @@ def test_the_two_axis_experiment_drives_one_twin_on_each_axis_s_nodes(tmp_path: 
             assert gap[a] < gap[b], (name, a, gap)
 
 
+LISTEN = "opc.tcp://127.0.0.1:0"
+
+
 @pytest.mark.parametrize(
     ("argv", "where"),
     [
-        (["twin", "--listen", "opc.tcp://127.0.0.1:0", "--axes", "x,y"], "--axes: axes:"),
-        (["twin", "--scenario", "lissajous", "--listen", "opc.tcp://127.0.0.1:0", "--axes", "x,x"],
-         "--axes: axes:"),  # fmt: skip
+        (["twin", "--listen", LISTEN, "--axes", "x,y"], "--axes: axes:"),
+        (["twin", "--scenario", "lissajous", "--listen", LISTEN, "--axes", "x,x"], "--axes: axes:"),
     ],
 )
 def test_a_twin_of_axes_the_scenario_has_not_is_one_line_and_exit_2(
