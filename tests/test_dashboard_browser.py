@@ -216,6 +216,49 @@ def test_experiment_serves_each_run_in_turn_labelled(tmp_path: Path) -> None:
     assert seen == {(s, f"experiment: {s}") for s in ("nominal", "dd-np", "di-p")}
 
 
+def _two_free_ports() -> int:
+    """A port such that it and the next one were free a moment ago."""
+    for _ in range(50):
+        port = tcp_port()
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            try:
+                s.bind(("127.0.0.1", port + 1))
+            except OSError:
+                continue
+        return port
+    raise AssertionError("no two consecutive free ports")
+
+
+@rt.realtime
+def test_a_two_axis_experiment_serves_each_axis_on_its_port_labelled(tmp_path: Path) -> None:
+    """``experiment --scenario lissajous --dashboard PORT``: the X local serves on PORT and the
+    Y local on PORT + 1; every run (nominal, DD-NP, DI-P) is seen on each with its strategy
+    and axis as label, and the stderr names both addresses."""
+    port = _two_free_ports()
+    urls = {a: f"http://127.0.0.1:{port + i}/" for i, a in enumerate(("x", "y"))}
+    args = ["experiment", "--scenario", "lissajous", "--strategy", "di-p", "--duration", "8"]
+    args += ["--time-scale", str(rt.SCALE), "--out", str(tmp_path / "exp")]
+    args += ["--dashboard", str(port)]
+    seen: set[tuple[str, str, str]] = set()
+    with rt.Processes() as procs:
+        p = procs.start(args)
+        end = time.monotonic() + 300
+        while p.poll() is None and time.monotonic() < end:
+            for a, url in urls.items():
+                st = api_state(url)
+                if st is not None:
+                    seen.add((a, st["run"]["strategy"], st["run"]["label"]))
+            time.sleep(0.05)
+        assert p.wait(30) == 0
+        assert p.stderr is not None
+        err = p.stderr.read()
+    want = {
+        (a, s, f"experiment: {s}, axis {a}") for a in urls for s in ("nominal", "dd-np", "di-p")
+    }
+    assert seen == want
+    assert f"axis x on {urls['x']}, axis y on {urls['y']}" in err
+
+
 if __name__ == "__main__":  # the docs' picture: python tests/test_dashboard_browser.py OUT.png
     from selenium import webdriver as _webdriver
 

@@ -160,6 +160,31 @@ def test_port_in_use_is_one_line_naming_the_option() -> None:
             start_dashboard(args, session, scenario="experiment")
 
 
+def test_two_axes_check_the_port_of_each_axis(capsys: pytest.CaptureFixture[str]) -> None:
+    """With two axes, ``PORT + 1`` (the Y local's) is checked too: in use, it is one line
+    naming it; free, stderr names both addresses."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1] - 1
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+            if probe.connect_ex(("127.0.0.1", port)) == 0:
+                pytest.skip(f"port {port} serves something")
+        with pytest.raises(InputError, match=f"--dashboard: port: 127.0.0.1:{port + 1} is already"):
+            experiment_dashboard(str(port), ("x", "y"))
+    with pytest.raises(InputError, match="--dashboard: port: 65535: the axes take 2 ports"):
+        experiment_dashboard("65535", ("x", "y"))
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        free = probe.getsockname()[1]
+    try:
+        assert experiment_dashboard(str(free), ("x", "y")) == f"127.0.0.1:{free}"
+    except InputError:
+        pytest.skip(f"port {free + 1} was taken meanwhile")
+    err = capsys.readouterr().err
+    assert f"axis x on http://127.0.0.1:{free}/, axis y on http://127.0.0.1:{free + 1}/" in err
+
+
 def test_finished_run_answers_the_long_poll_at_once(server: tuple[DashboardServer, str]) -> None:
     srv, base = server
     srv.feed.updates.append(update(0, finished=True))

@@ -14,7 +14,6 @@ import math
 from pathlib import Path
 from typing import Any
 
-from dualrate.errors import InputError
 from dualrate.outputs import write_atomic
 
 
@@ -117,6 +116,7 @@ def run_axes(args: Any, sc: Any, strategies: list[str], prio: int) -> int:
     SIGTERM), it writes the summary of the runs that finished, ``"complete": false``, as
     the one-axis experiment does."""
     from dualrate.commands.experiment import run_facts, run_options, run_summarised
+    from dualrate.runtime.dashboard.options import experiment_dashboard
     from dualrate.runtime.experiment_axes import (
         local_priority,
         run_axes_experiment,
@@ -124,13 +124,14 @@ def run_axes(args: Any, sc: Any, strategies: list[str], prio: int) -> int:
     )
     from dualrate.scenarios.axes import axes_of
 
-    if args.dashboard is not None:
-        raise InputError("--dashboard", "dashboard", "not with a two-axis scenario")
     out = Path(args.out)
     facts = run_facts(args, sc, prio, "locals' actuations", rt_priority_local=local_priority(prio))
     axes = axes_of(sc)
+    dashboard = experiment_dashboard(args.dashboard, axes)
     got = run_summarised(
-        lambda bar: run_axes_experiment(strategies, progress=bar, **run_options(args, out, prio)),
+        lambda bar: run_axes_experiment(
+            strategies, progress=bar, dashboard=dashboard, **run_options(args, out, prio)
+        ),
         lambda runs: summarise_axes(runs, sc, axes)[0],
         facts,
         out,

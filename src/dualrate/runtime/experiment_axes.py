@@ -38,6 +38,7 @@ import numpy as np
 
 from dualrate.metrics import relative_index
 from dualrate.runtime.children import ChildError, Children, _last_line, _read_address, _read_line
+from dualrate.runtime.dashboard.options import axis_dashboard
 from dualrate.runtime.experiment import Run, figures, load_result, run_each
 from dualrate.runtime.keys import write_key
 from dualrate.scenarios import Scenario, load_scenario
@@ -89,6 +90,7 @@ def run_axes_one(
     local_args: LocalArgs | None = None,
     lead: float = START_LEAD,
     plant_io: str = "sim",
+    dashboard: str | None = None,
 ) -> dict[str, Run]:
     """One remote, a relay and a local per axis for one strategy; returns each axis's
     :class:`Run` (``out/<strategy>/<axis>/``; the remote's stats and the link key are in
@@ -96,7 +98,8 @@ def run_axes_one(
     arguments to that axis's local. With ``plant_io="opcua"`` one twin serving every axis
     (``twin --axes``, its log ``out/<strategy>/twin.csv``) is the plant: each local drives its
     axis's nodes (``--opcua-axis``), and each axis's ``fine.csv`` is rebuilt from the twin's
-    log of that axis."""
+    log of that axis. With ``dashboard`` (``HOST:PORT``) the local of the i-th axis serves the
+    live page on ``PORT + i``, labelled with the strategy and the axis."""
     folder = out / strategy
     folder.mkdir(parents=True, exist_ok=True)
     key_file = folder / "link.key"
@@ -148,6 +151,9 @@ def run_axes_one(
             *(["--fine-log", str(run.path("fine.csv"))] if twin is None else
               ["--plant-io", "opcua", "--opcua-url", url, "--opcua-axis", a]),
             *([] if local_args is None else local_args(a)),
+            *([] if dashboard is None else
+              ["--dashboard", axis_dashboard(dashboard, i),
+               "--dashboard-label", f"experiment: {strategy}, axis {a}"]),
         ]  # fmt: skip
         locals_[a] = children.start(f"local {a}", args, run.path("local.err"), stdin=True)
     start_at = start_together(locals_, {a: runs[a].path("local.err") for a in axes}, lead)
@@ -265,6 +271,7 @@ def run_axes_experiment(
     axes: Sequence[str] | None = None,
     local_args: LocalArgs | None = None,
     plant_io: str = "sim",
+    dashboard: str | None = None,
 ) -> tuple[dict[str, Any], dict[str, dict[str, SimulationResult]]]:
     """Nominal and ``strategies`` on every axis of ``scenario`` (default: all its axes), the
     plant inside each local (``plant_io="sim"``) or a twin per run (``"opcua"``); returns the
@@ -288,6 +295,7 @@ def run_axes_experiment(
             rt_priority=rt_priority,
             local_args=local_args,
             plant_io=plant_io,
+            dashboard=dashboard,
         )
 
     runs = run_each(strategies, one, progress)

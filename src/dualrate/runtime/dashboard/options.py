@@ -4,8 +4,9 @@
 default; the page has no authentication: keep it on loopback). ``local`` starts the server
 before the run (:func:`start_dashboard`: a port in use is one line and exit 2);
 ``experiment`` hands the address to each run's local in turn (:func:`experiment_dashboard`),
-so the page shows the run going on, labelled with its strategy. aiohttp is imported only
-here, when a dashboard is asked for.
+so the page shows the run going on, labelled with its strategy; with two axes the local of
+the i-th axis serves on ``PORT + i`` (:func:`axis_dashboard`), labelled with its axis too.
+aiohttp is imported only here, when a dashboard is asked for.
 
 >>> parse_dashboard("8765"), parse_dashboard("127.0.0.1:0")
 (('127.0.0.1', 8765), ('127.0.0.1', 0))
@@ -18,7 +19,7 @@ import errno
 import os
 import socket
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import TYPE_CHECKING, Any
 
 from dualrate.errors import InputError
@@ -136,23 +137,39 @@ def start_dashboard(
     return server
 
 
-def experiment_dashboard(text: str | None) -> str | None:
+def experiment_dashboard(text: str | None, axes: Sequence[str] = ()) -> str | None:
     """``experiment --dashboard``: the ``HOST:PORT`` every run's local serves on, checked
-    free now (``None`` without the option)."""
+    free now (``None`` without the option). With two ``axes`` the local of the i-th axis
+    serves on ``PORT + i``, and every one of those ports is checked."""
     if text is None:
         return None
-    addr = parse_dashboard(text)
-    if addr[1] == 0:
+    host, port = parse_dashboard(text)
+    if port == 0:
         raise InputError(OPTION, "port", "0: the runs serve one after another on one port")
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(addr)
-        except OSError as exc:
-            raise _bind_error(addr, exc) from None
-    print(
-        f"dualrate experiment: dashboard on http://{addr[0]}:{addr[1]}/ (each run in turn)",
-        file=sys.stderr,
-        flush=True,
+    ports = [port + i for i in range(max(1, len(axes)))]
+    if ports[-1] > 65535:
+        raise InputError(OPTION, "port", f"{port}: the axes take {len(ports)} ports from it")
+    for p in ports:
+        with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind((host, p))
+            except OSError as exc:
+                raise _bind_error((host, p), exc) from None
+    where = (
+        ", ".join(f"axis {a} on http://{host}:{p}/" for a, p in zip(axes, ports, strict=True))
+        if axes
+        else f"on http://{host}:{port}/"
     )
-    return f"{addr[0]}:{addr[1]}"
+    print(f"dualrate experiment: dashboard {where} (each run in turn)", file=sys.stderr, flush=True)
+    return f"{host}:{port}"
+
+
+def axis_dashboard(dashboard: str, i: int) -> str:
+    """The ``HOST:PORT`` of the i-th axis's local: ``PORT + i``.
+
+    >>> axis_dashboard("127.0.0.1:8765", 1)
+    '127.0.0.1:8766'
+    """
+    host, _, port = dashboard.rpartition(":")
+    return f"{host}:{int(port) + i}"
