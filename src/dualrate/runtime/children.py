@@ -12,6 +12,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import IO
 
+STDIN_GRACE = 2.0
+"""Wall seconds a child still reading its stdin (a local waiting for its instant) has to exit
+on its own once the stdin is closed, before it is sent SIGTERM (which would reach it while it
+exits)."""
+
 
 class ChildError(RuntimeError):
     """A child process failed; the message names it and quotes its last stderr line."""
@@ -55,7 +60,8 @@ class Children:
             if p.stdin is not None and not p.stdin.closed:
                 try:  # a local still waiting for its instant reads the end of it and exits
                     p.stdin.close()
-                except BrokenPipeError:
+                    p.wait(STDIN_GRACE)
+                except (BrokenPipeError, subprocess.TimeoutExpired):
                     pass
             self.stop(p)
             if p.stdout is not None:
