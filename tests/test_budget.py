@@ -89,7 +89,8 @@ def test_the_eta_is_told_once_from_the_first_chunk(
 
 def test_the_first_chunk_eta_extrapolates_its_periods(monkeypatch: pytest.MonkeyPatch) -> None:
     """Period 1 ends at 0.3 s (0.1 s a period after 0.2 s of set-up), period 10 at 1.2 s:
-    a chunk of 100 periods takes 0.2 + 100 * 0.1 s; 3 chunks on 2 processes, 2 rounds."""
+    a chunk of 100 periods takes 100 * 0.1 s after the set-up, which a process pays once;
+    3 chunks on 2 processes, 2 rounds: 0.2 + 2 * 10 s."""
     from dualrate.simulate import budget
 
     clock = iter([0.0, 0.3, 1.2])  # start, period 1, period 10: the clock is read there
@@ -101,7 +102,7 @@ def test_the_first_chunk_eta_extrapolates_its_periods(monkeypatch: pytest.Monkey
     for _ in range(12):
         eta(1.0)
     assert told == [eta.line(fixed=0.2, per_period=0.1)]
-    assert "ETA about 20 s on 2 process(es) (from the first chunk: 102 ms a run)" in told[0]
+    assert "ETA about 20 s on 2 process(es) (from the first chunk: 100 ms a run, 0.2 s" in told[0]
 
 
 @pytest.mark.parametrize(

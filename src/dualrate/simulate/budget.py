@@ -217,14 +217,17 @@ class FirstChunkEta:
     by the process that runs the chunk (this one, or a worker: it is pickled with the task).
 
     :meth:`start` is called as the chunk starts, then the instance as each of its periods
-    ends (as a ``progress`` callback). After ``after`` periods the chunk's time is
-    extrapolated, ``fixed + n_periods * per_period`` (``fixed``: drawing the realisation
-    and building the engine, before the first period), and multiplied by the rounds of
-    chunks each process runs.
+    ends (as a ``progress`` callback). After ``after`` periods a process's time is
+    extrapolated, ``fixed + rounds * n_periods * per_period``, with ``rounds`` the chunks
+    each process runs. ``fixed`` is the time before the first period: building the engine
+    (the plant's discretisations, which a process makes once) and drawing the realisation.
+    A process pays it on its first chunk only: later chunks set up in about 20 ms, where the
+    first took 0.27-0.36 s (measured on the paper's scenario). Counting it in every round
+    made the ETA of 10,000 runs on one process 9 s against 6.2 s.
 
     >>> eta = FirstChunkEta("100 runs", runs=100, n_periods=50, chunk=50, workers=1)
     >>> eta.line(fixed=0.5, per_period=0.01)
-    '100 runs; ETA about 2 s on 1 process(es) (from the first chunk: 20 ms a run)'
+    '100 runs; ETA about 2 s on 1 process(es) (from the first chunk: 10 ms a run, 0.5 s of set-up)'
     """
 
     def __init__(
@@ -254,11 +257,11 @@ class FirstChunkEta:
             self._k = -1
 
     def line(self, fixed: float, per_period: float) -> str:
-        chunk_s = fixed + self.n_periods * per_period
+        chunk_s = self.n_periods * per_period  # after the set-up
         return (
-            f"{self.text}; ETA about {format_duration(self.rounds * chunk_s)} on "
+            f"{self.text}; ETA about {format_duration(fixed + self.rounds * chunk_s)} on "
             f"{self.workers} process(es) (from the first chunk: "
-            f"{chunk_s / self.chunk * 1e3:.3g} ms a run)"
+            f"{chunk_s / self.chunk * 1e3:.3g} ms a run, {fixed:.2g} s of set-up)"
         )
 
 
