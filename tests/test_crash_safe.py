@@ -131,6 +131,46 @@ def test_the_journal_writes_the_rows_at_once_and_the_fine_rows_in_a_long_wait(
     assert len(_rows(tmp_path / "fine.csv")) == 3 * sc.config.timing.steps_per_period
 
 
+def test_fine_rows_that_take_over_a_quarter_of_every_wait_are_written_one_period_behind(
+    tmp_path: Path,
+) -> None:
+    """Each period's fine rows cost 8 ms of CPU and no wait is longer than 20 ms (a 25 ms fast
+    period): never 4 times their time, so with one period behind they wait; once two are
+    behind they go out in a 20 ms wait (8 ms and the 5 ms margin). The fine log stays one
+    or two periods behind the log, not stalled to the end of the run (the local's own rows
+    take 5 ms a period)."""
+    sc = load_scenario("experiment")
+    local, plant = local_session(sc, duration=4.0)
+    link = Link(local, remote_session(sc), plant)
+    cpu = [0.0]
+
+    def costly() -> float:  # read before and after each write: 8 ms a write
+        cpu[0] += 0.008
+        return cpu[0]
+
+    journal = LocalJournal(
+        *(tmp_path / "log.csv", tmp_path / "t.csv", tmp_path / "s.json", dict),
+        local.records,
+        plant.events,
+        fine=tmp_path / "fine.csv",
+        plant=sc.plant(),
+        reference=sc.reference,
+        timing=sc.config.timing,
+        steps=sc.config.timing.steps(4.0),
+        cpu=costly,
+    )
+    NT = sc.config.timing.NT
+    for k in range(1, local.periods):
+        link.run(until=k * NT + 1e-6)  # period k - 1 closed
+        while journal.idle(0.02, False):
+            pass
+        # the first write, before its time is known, goes out at once; then one behind
+        assert journal.pending == (0 if k == 1 else 1), (k, journal.pending)
+    spp = sc.config.timing.steps_per_period
+    assert len(_rows(tmp_path / "fine.csv")) >= (local.periods - 3) * spp
+    journal.close(complete=False, reason="interrupted (SIGTERM)")
+
+
 def test_the_journal_times_the_fine_rows_on_cpu_so_a_preempted_write_does_not_stall_them(
     tmp_path: Path,
 ) -> None:

@@ -231,11 +231,11 @@ class LocalJournal:
         few tens of microseconds). The fine rows (milliseconds a period) wait for a
         call without a packet awaited and with a wait of at least ``margin`` or 4 times
         their usual write time; once a second period has closed they no longer wait
-        for the packet, but still for such a wait (a write right before a deadline would
-        make it late). Their usual time is CPU time: on the wall clock a write the scheduler
-        preempted once would count as a long one, and under load the rows would then wait
-        for a wait that never comes. The running stats need only ``margin`` (the file and
-        its fsync are the helper thread's).
+        for the packet, and need a wait of their usual time and ``margin`` only (a write
+        right before a deadline would make it late). Their usual time is CPU time: on the
+        wall clock a write the scheduler preempted once would count as a long one, and
+        under load the rows would then wait for a wait that never comes. The running stats
+        need only ``margin`` (the file and its fsync are the helper thread's).
         """
         if rem <= 0:
             return False
@@ -243,9 +243,12 @@ class LocalJournal:
             self.write_rows()
             return True
         roomy = rem >= max(self._margin, 4 * self._typical)
-        # Two periods behind (packets lost): no longer wait for a packet, but still for room
-        # before the next deadline, which the write must not make late.
-        if (self.pending >= 2 and roomy) or (self.pending == 1 and roomy and not awaiting):
+        # Two periods behind: no longer wait for a packet nor for 4 times the usual time,
+        # only for the usual time and the margin before the next deadline, which the write
+        # must not make late. (With 4 times, a period's rows that take over a quarter of the
+        # longest wait, 5 ms of a 25 ms fast period, were never written again.)
+        catch_up = rem >= self._margin + self._typical
+        if (self.pending >= 2 and catch_up) or (self.pending == 1 and roomy and not awaiting):
             c0 = self._cpu()
             self.write_next()
             dt = self._cpu() - c0
