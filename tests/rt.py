@@ -9,7 +9,6 @@ own logs and stats count, never how fast something happened.
 
 from __future__ import annotations
 
-import select
 import signal
 import socket
 import subprocess
@@ -25,6 +24,7 @@ from typing import Any
 import pytest
 
 from dualrate.runtime.blackchannel import new_session
+from dualrate.runtime.children import _read_address
 from dualrate.runtime.remote import RemoteServer
 from dualrate.runtime.remote_plants import default_wait_lr
 from dualrate.runtime.remote_session import RemoteSession
@@ -62,17 +62,9 @@ def run(args: Sequence[str], timeout: float = 120.0) -> subprocess.CompletedProc
 
 
 def address(p: subprocess.Popen[str], timeout: float = 60.0) -> str:
-    """The ``HOST:PORT`` a child prints as ``... listening on HOST:PORT`` on its first line."""
-    assert p.stdout is not None
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        ready, _, _ = select.select([p.stdout], [], [], 0.1)
-        if ready:
-            line = p.stdout.readline()
-            if "listening on " in line:
-                return line.split("listening on ")[1].split()[0].rstrip(",")
-        assert p.poll() is None, p.stderr.read() if p.stderr else ""
-    raise AssertionError("child did not print its address")
+    """The ``HOST:PORT`` a child prints as ``... listening on HOST:PORT`` on its first line
+    (the experiment's reader; a child that exits first fails with its stderr)."""
+    return _read_address("child", p, lambda: p.stderr.read() if p.stderr else "", timeout)
 
 
 def stop(p: subprocess.Popen[str], timeout: float = 20.0) -> int:

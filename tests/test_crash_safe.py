@@ -12,6 +12,7 @@ import json
 import math
 import signal
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,8 @@ import pytest
 import rt
 from dualrate.runtime.impairment import Impairer, link_impairments
 from dualrate.runtime.journal import LocalJournal
-from dualrate.runtime.plant_io import trajectory
+from dualrate.runtime.local_session import LocalSession
+from dualrate.runtime.plant_io import SimulatedPlant, trajectory
 from dualrate.runtime.records import LOG_COLUMNS, LocalReport
 from dualrate.scenarios import Scenario, load_scenario
 from inmemory import Link, local_session, remote_session
@@ -69,19 +71,8 @@ def test_the_journal_writes_the_bytes_the_writers_at_the_end_wrote(
         lr=Impairer(imps["lr"], "lr", 7),
         rl=Impairer(imps["rl"], "rl", 7),
     )
-    journal = LocalJournal(
-        tmp_path / "log.csv",
-        tmp_path / "trace.csv",
-        tmp_path / "stats.json",
-        lambda: {"periods": len(local.records)},
-        local.records,
-        plant.events,
-        fine=tmp_path / "fine.csv",
-        plant=sc.plant(),
-        reference=sc.reference,
-        timing=sc.config.timing,
-        steps=sc.config.timing.steps(duration),
-    )
+    stats_of = lambda: {"periods": len(local.records)}  # noqa: E731
+    journal = _journal(tmp_path, sc, local, plant, duration, stats_of=stats_of)
     NT = sc.config.timing.NT
     for k in range(1, local.periods + 1):  # the adapter's waits: one period at a time
         link.run(until=k * NT - 1e-6)
@@ -101,22 +92,37 @@ def test_the_journal_writes_the_bytes_the_writers_at_the_end_wrote(
     assert stats == {"periods": local.periods, "complete": True, "reason": "finished"}
 
 
+def _journal(
+    tmp: Path,
+    sc: Scenario,
+    local: LocalSession,
+    plant: SimulatedPlant,
+    duration: float,
+    stats_of: Callable[[], dict[str, Any]] = dict,
+    **options: Any,
+) -> LocalJournal:
+    """The journal of an in-memory run: ``log.csv``, ``trace.csv``, ``stats.json`` and
+    ``fine.csv`` in ``tmp``; ``options`` are the journal's keywords (``clock``, ``cpu``)."""
+    return LocalJournal(
+        *(tmp / "log.csv", tmp / "trace.csv", tmp / "stats.json", stats_of),
+        local.records,
+        plant.events,
+        fine=tmp / "fine.csv",
+        plant=sc.plant(),
+        reference=sc.reference,
+        timing=sc.config.timing,
+        steps=sc.config.timing.steps(duration),
+        **options,
+    )
+
+
 def test_the_journal_writes_the_rows_at_once_and_the_fine_rows_in_a_long_wait(
     tmp_path: Path,
 ) -> None:
     sc = load_scenario("experiment")
     local, plant = local_session(sc, duration=2.0)
     link = Link(local, remote_session(sc), plant)
-    journal = LocalJournal(
-        *(tmp_path / "log.csv", tmp_path / "t.csv", tmp_path / "s.json", dict),
-        local.records,
-        plant.events,
-        fine=tmp_path / "fine.csv",
-        plant=sc.plant(),
-        reference=sc.reference,
-        timing=sc.config.timing,
-        steps=sc.config.timing.steps(2.0),
-    )
+    journal = _journal(tmp_path, sc, local, plant, 2.0)
     link.run(until=sc.config.timing.NT + 1e-6)  # period 0 closed, 1 begun
     assert journal.idle(0.001, True) and len(_rows(tmp_path / "log.csv")) == 1
     assert not journal.idle(1.0, True)  # the packet of period 1 is awaited
@@ -148,17 +154,7 @@ def test_fine_rows_that_take_over_a_quarter_of_every_wait_are_written_one_period
         cpu[0] += 0.008
         return cpu[0]
 
-    journal = LocalJournal(
-        *(tmp_path / "log.csv", tmp_path / "t.csv", tmp_path / "s.json", dict),
-        local.records,
-        plant.events,
-        fine=tmp_path / "fine.csv",
-        plant=sc.plant(),
-        reference=sc.reference,
-        timing=sc.config.timing,
-        steps=sc.config.timing.steps(4.0),
-        cpu=costly,
-    )
+    journal = _journal(tmp_path, sc, local, plant, 4.0, cpu=costly)
     NT = sc.config.timing.NT
     for k in range(1, local.periods):
         link.run(until=k * NT + 1e-6)  # period k - 1 closed
@@ -188,20 +184,10 @@ def test_the_journal_times_the_fine_rows_on_cpu_so_a_preempted_write_does_not_st
         wall[0] += 0.25
         return wall[0]
 
-    journal = LocalJournal(
-        *(tmp_path / "log.csv", tmp_path / "t.csv", tmp_path / "s.json"),
-        lambda: {"periods": len(local.records)},
-        local.records,
-        plant.events,
-        fine=tmp_path / "fine.csv",
-        plant=sc.plant(),
-        reference=sc.reference,
-        timing=sc.config.timing,
-        steps=sc.config.timing.steps(4.0),
-        clock=preempted,
-    )
-    rt.wait_for(lambda: (tmp_path / "s.json").exists(), 10)  # the helper thread writes it
-    assert json.loads((tmp_path / "s.json").read_text()) == {
+    stats_of = lambda: {"periods": len(local.records)}  # noqa: E731
+    journal = _journal(tmp_path, sc, local, plant, 4.0, stats_of=stats_of, clock=preempted)
+    rt.wait_for(lambda: (tmp_path / "stats.json").exists(), 10)  # the helper thread writes it
+    assert json.loads((tmp_path / "stats.json").read_text()) == {
         "periods": 0, "complete": False, "reason": "running"
     }  # fmt: skip
     NT = sc.config.timing.NT

@@ -215,6 +215,9 @@ def run(args: argparse.Namespace) -> int:
     )
     dash = start_dashboard(args, session, scenario=sc.name)
     clock = ScaledClock(args.time_scale, time.monotonic() + 0.02)
+    sched = enter_realtime(args.rt_priority)
+    if args.start_at == READY:
+        args.start_at = _instant_from_stdin()
     node = LocalNode(
         session,
         plant,
@@ -223,9 +226,6 @@ def run(args: argparse.Namespace) -> int:
         observer=None if dash is None else dash.feed,
         start_at=args.start_at,
     )
-    sched = enter_realtime(args.rt_priority)
-    if args.start_at == READY:
-        node.start_at = args.start_at = _instant_from_stdin()
     if args.start_at is not None and args.start_at <= time.monotonic():
         late = time.monotonic() - args.start_at
         raise InputError("--start-at", "start_at", f"the instant passed {late:.3f} s ago")

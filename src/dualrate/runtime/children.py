@@ -8,7 +8,7 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import IO
 
@@ -71,10 +71,15 @@ class Children:
 
 
 def _read_line(
-    name: str, p: subprocess.Popen[str], err_path: Path, marker: str, timeout: float
+    name: str,
+    p: subprocess.Popen[str],
+    err: Path | Callable[[], str],
+    marker: str,
+    timeout: float,
 ) -> str:
     """The first line of the child's stdout with ``marker`` in it; :class:`ChildError` if it
-    exits, or prints none in ``timeout`` s."""
+    exits, or prints none in ``timeout`` s, quoting ``err``: the last line of that stderr
+    file, or what the callable returns (a test's piped stderr)."""
     assert p.stdout is not None
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -87,12 +92,15 @@ def _read_line(
                 break
         if p.poll() is not None:
             break
-    raise ChildError(f"{name} did not start: {_last_line(err_path)}")
+    why = err() if callable(err) else _last_line(err)
+    raise ChildError(f"{name} did not start: {why}")
 
 
-def _read_address(name: str, p: subprocess.Popen[str], err_path: Path, timeout: float) -> str:
+def _read_address(
+    name: str, p: subprocess.Popen[str], err: Path | Callable[[], str], timeout: float
+) -> str:
     """The ``HOST:PORT`` a child prints as ``... listening on HOST:PORT...`` on its first line."""
-    line = _read_line(name, p, err_path, "listening on ", timeout)
+    line = _read_line(name, p, err, "listening on ", timeout)
     return line.split("listening on ", 1)[1].split()[0].rstrip(",")
 
 
