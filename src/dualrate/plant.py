@@ -59,6 +59,11 @@ class Discrete:
         return float(self.C[0] @ x)
 
 
+_STACKED_MAX = 1024
+"""The longest interval :meth:`Segments.advance` takes with its stacked rows (they take
+``(n + 2) n_x`` floats each, so at most about 8 MB per segments of a 2-state model)."""
+
+
 @dataclass(frozen=True)
 class Segments:
     """Precomputed powers to advance ``n`` periods of a :class:`Discrete` at once.
@@ -111,8 +116,28 @@ class Segments:
             list(self.Gam),
         )
 
+    @cached_property
+    def _stacked(self) -> list[tuple[FloatArray, FloatArray] | None]:
+        """``([CA[:n]; Apow[n]], [CG[:n]; Gam[n]])`` by ``n``, each made when first used."""
+        return [None] * min(len(self.Apow), _STACKED_MAX + 1)
+
     def advance(self, x: FloatArray, u: float, n: int) -> tuple[FloatArray, FloatArray]:
-        """Outputs at the ``n`` instants of the interval and the state after it."""
+        """Outputs at the ``n`` instants of the interval and the state after it.
+
+        The outputs and the state come from one product with the rows ``CA[:n]`` and
+        ``Apow[n]`` stacked (up to :data:`_STACKED_MAX` instants): half the calls, the same
+        row products and sums, so the same floats."""
+        stacked = self._stacked
+        if n < len(stacked):
+            m = stacked[n]
+            if m is None:
+                m = stacked[n] = (
+                    np.concatenate((self.CA[:n], self.Apow[n])),
+                    np.concatenate((self.CG[:n], self.Gam[n])),
+                )
+            out = m[0] @ x
+            out += m[1] * u
+            return out[:n], out[n:]
         CA, CG, Apow, Gam = self._by_n
         y = CA[n] @ x + CG[n] * u
         return y, Apow[n] @ x + Gam[n] * u
