@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
-from dualrate.plant import Actuation, Plant, Segments
+from dualrate.plant import _STACKED_MAX, Actuation, Plant, Segments
 
 K, a = 6.3, 17.7
 
@@ -53,11 +53,12 @@ def test_segments_equal_repeated_steps(linear_plant: Plant) -> None:
 
 
 def test_segments_advance_is_the_products_bit_for_bit(linear_plant: Plant) -> None:
-    """``advance`` takes views made once: every ``n``, the same floats as the products
-    written on the arrays."""
-    seg = Segments.build(linear_plant.discretise(0.001), 40)
+    """``advance`` takes one product of stacked rows (the two products past
+    ``_STACKED_MAX`` instants): every ``n``, the same floats as the products written on the
+    arrays."""
+    seg = Segments.build(linear_plant.discretise(0.001), _STACKED_MAX + 3)
     rng = np.random.default_rng(5)
-    for n in range(41):
+    for n in [*range(41), _STACKED_MAX, _STACKED_MAX + 1, _STACKED_MAX + 3]:
         x, u = rng.normal(size=2), float(rng.normal())
         y, x1 = seg.advance(x, u, n)
         assert y.tobytes() == (seg.CA[:n] @ x + seg.CG[:n] * u).tobytes()
