@@ -173,8 +173,11 @@ class BatchKalman(BatchEstimator):
         IKC = self.eye - K[:, :, None] * C[None, None, :]
         P = IKC @ P @ IKC.swapaxes(1, 2) + var * (K[:, :, None] * K[:, None, :])
         P = 0.5 * (P + P.swapaxes(1, 2))
-        self.x = np.where(mask[:, None], x, self.x)
-        self.P = np.where(mask[:, None, None], P, self.P)
+        if mask.all():  # the remote's every call: np.where's copy of x and P, without it
+            self.x, self.P = x, P
+        else:
+            self.x = np.where(mask[:, None], x, self.x)
+            self.P = np.where(mask[:, None, None], P, self.P)
         return self.x
 
     def predict_only(self, mask: BoolArray, prior: FloatArray) -> FloatArray:
