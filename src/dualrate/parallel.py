@@ -57,6 +57,12 @@ _STARTING: threading.Thread | None = None
 """The thread of :func:`start_workers` still starting the workers, if any."""
 _START_ERROR: list[BaseException] = []
 """What that thread raised, raised again by the next call that waits for it."""
+_POOL_LOCK = threading.RLock()
+"""Held while the pool is made or replaced, and while the call counters change."""
+_ACTIVE = 0
+"""Calls of :func:`run_tasks` on the local pool under way (on any thread)."""
+_DROPPED: set[int] = set()
+"""Threads of :func:`in_background` whose caller was interrupted: they get no pool."""
 
 # In a worker:
 _LIMITS: Any = None
@@ -151,17 +157,24 @@ def _task(
 
 
 def _pool(workers: int, preload: tuple[str, ...] = ()) -> ProcessPoolExecutor:
-    """The local pool, with exactly ``workers`` processes (the previous one if it has)."""
+    """The local pool, with at least ``workers`` processes: the running one if it has as
+    many (a call with fewer tasks than its processes leaves some idle; the results do not
+    depend on it), else a new one of ``workers``. The running pool is replaced only while
+    no call of :func:`run_tasks` on it is under way (one may run on another thread,
+    :func:`in_background`)."""
     global _POOL, _POOL_SIZE
-    if _POOL is not None and _POOL_SIZE != workers:
-        _shutdown()
-    if _POOL is None:
-        from concurrent.futures import ProcessPoolExecutor
+    with _POOL_LOCK:
+        if _POOL is not None and _POOL_SIZE < workers:
+            if _ACTIVE:
+                raise RuntimeError("workers: the pool is in use by a call on another thread")
+            _shutdown()
+        if _POOL is None:
+            from concurrent.futures import ProcessPoolExecutor
 
-        context = _context(preload)
-        _POOL = ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_init)
-        _POOL_SIZE = workers
-    return _POOL
+            context = _context(preload)
+            _POOL = ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_init)
+            _POOL_SIZE = workers
+        return _POOL
 
 
 def _context(preload: tuple[str, ...]) -> multiprocessing.context.BaseContext:
@@ -187,6 +200,16 @@ def _context(preload: tuple[str, ...]) -> multiprocessing.context.BaseContext:
                     os.environ[k] = v
         _SERVER_STARTED = True
     return context
+
+
+def _drop_pool() -> None:
+    """Cancel the tasks of the local pool not started yet and let it go, without waiting
+    for the running ones; the next call makes a new pool."""
+    global _POOL
+    with _POOL_LOCK:
+        pool, _POOL = _POOL, None
+    if pool is not None:
+        pool.shutdown(wait=False, cancel_futures=True)
 
 
 @atexit.register
@@ -256,10 +279,49 @@ def run_tasks(
         finished = _on_dask(wrapped, dask, workers)
     for i, (result, cpu) in finished:
         out[i] = result
-        _WORKER_CPU += cpu
+        with _POOL_LOCK:  # another thread's call may add its own
+            _WORKER_CPU += cpu
         if done is not None:
             done(i)
     return out
+
+
+def in_background(fn: Callable[..., R], *args: Any, **kwargs: Any) -> Callable[[], R]:
+    """Start ``fn(*args, **kwargs)`` on a daemon thread and return at once a function that
+    waits for it and returns its result (or raises what it raised).
+
+    For a caller whose ``fn`` hands its tasks to the local pool (:func:`run_tasks` with
+    more than one worker) while it goes on with its own work in this process: the workers
+    run the tasks in the order they were submitted, the background call's first. Its tasks
+    must not run in this process (one worker), where they would share its state. The
+    thread is a daemon, so that an interrupted caller does not wait for it at exit.
+    """
+    box: list[Any] = []
+    err: list[BaseException] = []
+
+    def target() -> None:
+        try:
+            box.append(fn(*args, **kwargs))
+        except BaseException as exc:  # raised again on the caller's thread by wait()
+            err.append(exc)
+
+    thread = threading.Thread(target=target, name=f"dualrate-{fn.__name__}", daemon=True)
+    thread.start()
+
+    def wait() -> R:
+        try:
+            thread.join()
+        except BaseException:  # interrupted (Ctrl-C): its tasks not started are dropped,
+            with _POOL_LOCK:  # or the exit would wait for every one of them, and the
+                if thread.ident is not None:  # thread starts no more
+                    _DROPPED.add(thread.ident)
+                _drop_pool()
+            raise
+        if err:
+            raise err[0]
+        return box[0]
+
+    return wait
 
 
 def _here(
@@ -283,10 +345,15 @@ def _on_processes(
     from concurrent.futures import as_completed
     from concurrent.futures.process import BrokenProcessPool
 
+    global _ACTIVE
     futures: dict[Future[tuple[Any, float]], int] = {}
-    try:
-        _join_start()
+    _join_start()
+    with _POOL_LOCK:
+        if threading.get_ident() in _DROPPED:
+            raise RuntimeError("workers: the call was interrupted")
         pool = _pool(workers)
+        _ACTIVE += 1
+    try:
         futures = {pool.submit(_task, *w): i for i, w in enumerate(wrapped)}
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
@@ -294,6 +361,8 @@ def _on_processes(
         _shutdown()
         raise
     finally:
+        with _POOL_LOCK:
+            _ACTIVE -= 1
         for fut in futures:
             fut.cancel()  # after an error: the tasks not started yet
 
