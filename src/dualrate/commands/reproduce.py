@@ -18,6 +18,9 @@ from typing import Any
 from dualrate.commands import _options as opt
 from dualrate.outputs import check_folder, write_atomic, write_json
 
+WORKER_MODULES = ("dualrate.reproduce.tables", "dualrate.reproduce.sensing")
+"""Imported by the fork server before the workers are forked: every task's module."""
+
 OUTPUTS = (
     *("table1.json", "table2.json", "table3.json", "beyond.json", "sensing.json", "report.md"),
     *(f"figure{n}.png" for n in (6, 7, 8, 9, 12)),
@@ -63,6 +66,7 @@ def _check(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     _check(args)
+    from dualrate.parallel import default_workers, in_background, start_workers
     from dualrate.reproduce import figures, lissajous, render, report, sensing, tables
     from dualrate.reproduce.bars import bars
     from dualrate.scenarios import load_scenario
@@ -77,13 +81,66 @@ def run(args: argparse.Namespace) -> int:
 
     sc = load_scenario(args.scenario)
     lis_sc = load_scenario(args.lissajous)
+    sens_sc = load_scenario(args.sensing_scenario) if args.sensing_seeds else None
     out = Path(args.out)
     check_folder(out, "--out", OUTPUTS)
+    on_processes = (default_workers() if args.workers is None else args.workers) > 1
+    if on_processes:  # the fork server imports them while this process goes on
+        start_workers(args.workers or default_workers(), preload=WORKER_MODULES)
     ref = sc.reference
     t0 = time.perf_counter()
 
     real = sc.realise()
     default = tables.run_default(sc, real, reference=ref)
+    H = sc.config.horizon
+    H1 = sc.config.M + 1
+    default_h = tables.run_default(sc, real, H=H1, reference=ref)
+    t0 = lap("default seeds", t0)
+
+    def studies() -> tuple[dict[str, Any], dict[str, float]]:
+        """The Monte Carlo studies, each on the pool: on processes they run on a thread
+        while this process draws the figures and runs the serial tables."""
+        laps: dict[str, float] = {}
+        t = time.perf_counter()
+
+        def done(name: str) -> None:
+            nonlocal t
+            now = time.perf_counter()
+            laps[name], t = now - t, now
+
+        r: dict[str, Any] = {"mband": None, "sens": None}
+        if args.mismatch_seeds:
+            r["mband"] = tables.mismatch_band(
+                sc, args.mismatch_seeds, workers=args.workers, progress="Tables 2-3 spread"
+            )
+        r["fstudy"] = tables.filter_sensitivity(sc, workers=args.workers)
+        done("tables 2-3 spread and filter study")
+        r["t1"] = t1 = tables.table1(
+            sc, default, args.seeds, workers=args.workers, progress="Table 1"
+        )
+        done("table 1 Monte Carlo")
+        r["t1h"] = tables.table1(
+            sc,
+            default_h,
+            args.seeds,
+            H=H1,
+            dd_np_from=t1.per_seed,
+            workers=args.workers,
+            progress=f"Table 1, H = {H1}",
+        )
+        done("table 1 with H = M + 1")
+        r["grid"] = tables.grid(sc, args.grid_seeds, workers=args.workers, progress="p x M grid")
+        r["donly"] = tables.delay_only(sc, min(5, args.seeds), workers=args.workers)
+        done("p x M grid")
+        if sens_sc is not None:
+            r["sens"] = sensing.sensing_study(sens_sc, args.sensing_seeds, workers=args.workers)
+            done("sensing table")
+        return r, laps
+
+    # On processes the workers run the studies (nearly all the work) from here on, while
+    # this process does its own serial part; on one worker they run in this process after
+    # it, since their tasks would share its state.
+    wait = in_background(studies) if on_processes else studies
     figures.close(figures.figure6(real, sc.network.delay, out / "figure6.png"))
     figures.close(
         figures.responses(
@@ -101,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
             out / "figure8.png",
         )
     )
-    t0 = lap("default seed + figures 6-8", t0)
+    t0 = lap("figures 6-8", t0)
 
     mm = tables.mismatch(sc, real, reference=ref)
     t2, t3 = mm.table2(), mm.table3()
@@ -115,34 +172,7 @@ def run(args: argparse.Namespace) -> int:
             fig9, real, "Figure 9: DI-P under plant/model mismatch", out / "figure9.png"
         )
     )
-    mband = None
-    if args.mismatch_seeds:
-        mband = tables.mismatch_band(
-            sc, args.mismatch_seeds, workers=args.workers, progress="Tables 2-3 spread"
-        )
-    fstudy = tables.filter_sensitivity(sc, workers=args.workers)
-    t0 = lap("tables 2-3", t0)
-
-    t1 = tables.table1(sc, default, args.seeds, workers=args.workers, progress="Table 1")
-    t0 = lap("table 1 Monte Carlo", t0)
-
-    H = sc.config.horizon
-    H1 = sc.config.M + 1
-    default_h = tables.run_default(sc, real, H=H1, reference=ref)
-    t1h = tables.table1(
-        sc,
-        default_h,
-        args.seeds,
-        H=H1,
-        dd_np_from=t1.per_seed,
-        workers=args.workers,
-        progress=f"Table 1, H = {H1}",
-    )
-    t0 = lap("table 1 with H = M + 1", t0)
-
-    grid = tables.grid(sc, args.grid_seeds, workers=args.workers, progress="p x M grid")
-    donly = tables.delay_only(sc, min(5, args.seeds), workers=args.workers)
-    t0 = lap("p x M grid", t0)
+    t0 = lap("tables 2-3 + figure 9", t0)
 
     lis = lissajous.run(lis_sc)
     figures.close(figures.figure12(lis, out / "figure12.png"))
@@ -150,13 +180,18 @@ def run(args: argparse.Namespace) -> int:
     closure = lis.closure_error("nominal")
     t0 = lap("Lissajous", t0)
 
-    sens = None
-    if args.sensing_seeds:
-        sens_sc = load_scenario(args.sensing_scenario)
-        sens = sensing.sensing_study(sens_sc, args.sensing_seeds, workers=args.workers)
+    if sens_sc is not None:
         figures.close(sensing.velocity_figure(sens_sc, out / "figure-velocity.png"))
+        t0 = lap("velocity figure", t0)
+
+    found, laps = wait()
+    timings.update(laps)
+    if on_processes:
+        t0 = lap("waiting for the studies (they ran beside the above)", t0)
+    mband, fstudy, t1, t1h = found["mband"], found["fstudy"], found["t1"], found["t1h"]
+    grid, donly, sens = found["grid"], found["donly"], found["sens"]
+    if sens is not None:
         write_json(out / "sensing.json", _clean(sens))
-        t0 = lap("sensing table", t0)
 
     t1_json = t1.to_json()
     write_json(out / "table1.json", t1_json)
