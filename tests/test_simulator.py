@@ -165,3 +165,8 @@ def test_paper_scenario_order(paper) -> None:
     assert 0 < S["dd-p"]["J1"] < S["di-p"]["J1"]
     assert S["dd-p"]["E"] < S["dd-np"]["E"]
     assert math.isclose(S["dd-np"]["J1"], 0.0, abs_tol=1e-9)
+    # the p x M grid's summary: the paper's indexes alone, the same numbers
+    paper_only = summarise(res, paper.reference, paper_only=True)
+    assert paper_only == {
+        name: {k: row[k] for k in ("E", "O", "J1", "J2")} for name, row in S.items()
+    }

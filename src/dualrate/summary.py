@@ -24,9 +24,11 @@ from dualrate.simulate.result import SimulationResult
 
 
 def summarise(
-    results: Mapping[str, SimulationResult], reference: Any = None
+    results: Mapping[str, SimulationResult], reference: Any = None, *, paper_only: bool = False
 ) -> dict[str, dict[str, Any]]:
-    """``{strategy: {E, O, J1, J2, IAE, overshoot_pct, settling_s}}``.
+    """``{strategy: {E, O, J1, J2, IAE, overshoot_pct, settling_s}}``; with ``paper_only``,
+    the paper's indexes ``{E, O, J1, J2}`` alone, the same numbers (the p x M grid needs
+    no more; the rest is about 5 % of a grid cell's time).
 
     Indexes that need a missing comparison response (nominal, or DD-NP) are ``None``.
     ``settling_s`` (2 % band) is computed per step when ``reference`` is
@@ -56,15 +58,18 @@ def summarise(
             O[name] = overshoot_deviation(res.y, nom.y)
     out: dict[str, dict[str, Any]] = {}
     for name, res in results.items():
+        J1 = J2 = None
+        if "dd-np" in E and name in E:
+            J1 = relative_index(E[name], E["dd-np"])
+            J2 = relative_index(O[name], O["dd-np"])
+        if paper_only:
+            out[name] = {"E": E.get(name), "O": O.get(name), "J1": J1, "J2": J2}
+            continue
         dt = float(res.t[1] - res.t[0]) if len(res.t) > 1 else 0.0
         if isinstance(reference, FilteredSteps):
             settle = settling_time(res.t, res.y, reference.times, reference.levels)
         else:
             settle = settling_after_last_change(res.t, res.y, res.r)
-        J1 = J2 = None
-        if "dd-np" in E and name in E:
-            J1 = relative_index(E[name], E["dd-np"])
-            J2 = relative_index(O[name], O["dd-np"])
         row: dict[str, Any] = {
             "E": E.get(name),
             "O": O.get(name),

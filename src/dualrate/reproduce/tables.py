@@ -251,7 +251,7 @@ def grid(
         for j, p in enumerate(p_values):
             point = sc.variant(p=p, M=M)
             for s in grid_seeds(sc, g, n_seeds):
-                jobs.append(Job(s, TABLE1_STRATEGIES, point.config, point.network))
+                jobs.append(Job(s, TABLE1_STRATEGIES, point.config, point.network, paper_only=True))
                 points.append((i, j))
             g += 1
     res = run_jobs(sc, jobs, workers=workers, progress=progress)
