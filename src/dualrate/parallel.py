@@ -61,8 +61,9 @@ _POOL_LOCK = threading.RLock()
 """Held while the pool is made or replaced, and while the call counters change."""
 _ACTIVE = 0
 """Calls of :func:`run_tasks` on the local pool under way (on any thread)."""
-_DROPPED: set[int] = set()
-"""Threads of :func:`in_background` whose caller was interrupted: they get no pool."""
+_THREAD = threading.local()
+"""``dropped``: on a thread of :func:`in_background`, ``[True]`` once its caller was
+interrupted; such a thread gets no pool again."""
 
 # In a worker:
 _LIMITS: Any = None
@@ -298,8 +299,10 @@ def in_background(fn: Callable[..., R], *args: Any, **kwargs: Any) -> Callable[[
     """
     box: list[Any] = []
     err: list[BaseException] = []
+    dropped = [False]
 
     def target() -> None:
+        _THREAD.dropped = dropped
         try:
             box.append(fn(*args, **kwargs))
         except BaseException as exc:  # raised again on the caller's thread by wait()
@@ -313,8 +316,7 @@ def in_background(fn: Callable[..., R], *args: Any, **kwargs: Any) -> Callable[[
             thread.join()
         except BaseException:  # interrupted (Ctrl-C): its tasks not started are dropped,
             with _POOL_LOCK:  # or the exit would wait for every one of them, and the
-                if thread.ident is not None:  # thread starts no more
-                    _DROPPED.add(thread.ident)
+                dropped[0] = True  # thread starts no more
                 _drop_pool()
             raise
         if err:
@@ -349,7 +351,7 @@ def _on_processes(
     futures: dict[Future[tuple[Any, float]], int] = {}
     _join_start()
     with _POOL_LOCK:
-        if threading.get_ident() in _DROPPED:
+        if getattr(_THREAD, "dropped", [False])[0]:
             raise RuntimeError("workers: the call was interrupted")
         pool = _pool(workers)
         _ACTIVE += 1

@@ -12,11 +12,16 @@ import argparse
 import math
 import sys
 import time
+from functools import partial
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from dualrate.commands import _options as opt
 from dualrate.outputs import check_folder, write_atomic, write_json
+
+if TYPE_CHECKING:
+    from dualrate.scenarios import Scenario
+    from dualrate.simulate import SimulationResult
 
 WORKER_MODULES = ("dualrate.reproduce.tables", "dualrate.reproduce.sensing")
 """Imported by the fork server before the workers are forked: every task's module."""
@@ -84,9 +89,10 @@ def run(args: argparse.Namespace) -> int:
     sens_sc = load_scenario(args.sensing_scenario) if args.sensing_seeds else None
     out = Path(args.out)
     check_folder(out, "--out", OUTPUTS)
-    on_processes = (default_workers() if args.workers is None else args.workers) > 1
+    workers = default_workers() if args.workers is None else args.workers
+    on_processes = workers > 1
     if on_processes:  # the fork server imports them while this process goes on
-        start_workers(args.workers or default_workers(), preload=WORKER_MODULES)
+        start_workers(workers, preload=WORKER_MODULES)
     ref = sc.reference
     t0 = time.perf_counter()
 
@@ -97,50 +103,11 @@ def run(args: argparse.Namespace) -> int:
     default_h = tables.run_default(sc, real, H=H1, reference=ref)
     t0 = lap("default seeds", t0)
 
-    def studies() -> tuple[dict[str, Any], dict[str, float]]:
-        """The Monte Carlo studies, each on the pool: on processes they run on a thread
-        while this process draws the figures and runs the serial tables."""
-        laps: dict[str, float] = {}
-        t = time.perf_counter()
-
-        def done(name: str) -> None:
-            nonlocal t
-            now = time.perf_counter()
-            laps[name], t = now - t, now
-
-        r: dict[str, Any] = {"mband": None, "sens": None}
-        if args.mismatch_seeds:
-            r["mband"] = tables.mismatch_band(
-                sc, args.mismatch_seeds, workers=args.workers, progress="Tables 2-3 spread"
-            )
-        r["fstudy"] = tables.filter_sensitivity(sc, workers=args.workers)
-        done("tables 2-3 spread and filter study")
-        r["t1"] = t1 = tables.table1(
-            sc, default, args.seeds, workers=args.workers, progress="Table 1"
-        )
-        done("table 1 Monte Carlo")
-        r["t1h"] = tables.table1(
-            sc,
-            default_h,
-            args.seeds,
-            H=H1,
-            dd_np_from=t1.per_seed,
-            workers=args.workers,
-            progress=f"Table 1, H = {H1}",
-        )
-        done("table 1 with H = M + 1")
-        r["grid"] = tables.grid(sc, args.grid_seeds, workers=args.workers, progress="p x M grid")
-        r["donly"] = tables.delay_only(sc, min(5, args.seeds), workers=args.workers)
-        done("p x M grid")
-        if sens_sc is not None:
-            r["sens"] = sensing.sensing_study(sens_sc, args.sensing_seeds, workers=args.workers)
-            done("sensing table")
-        return r, laps
-
     # On processes the workers run the studies (nearly all the work) from here on, while
     # this process does its own serial part; on one worker they run in this process after
     # it, since their tasks would share its state.
-    wait = in_background(studies) if on_processes else studies
+    inputs = (args, sc, sens_sc, default, default_h, H1)
+    wait = in_background(_studies, *inputs) if on_processes else partial(_studies, *inputs)
     figures.close(figures.figure6(real, sc.network.delay, out / "figure6.png"))
     figures.close(
         figures.responses(
@@ -253,6 +220,54 @@ def run(args: argparse.Namespace) -> int:
         print(f"bar {'met' if b.met else 'MISSED'}: {b.name}: {b.evidence}")
     print(f"wrote {out}/ in {timings['total']:.1f} s", file=sys.stderr)
     return 0
+
+
+def _studies(
+    args: argparse.Namespace,
+    sc: Scenario,
+    sens_sc: Scenario | None,
+    default: dict[str, SimulationResult],
+    default_h: dict[str, SimulationResult],
+    H1: int,
+) -> tuple[dict[str, Any], dict[str, float]]:
+    """The Monte Carlo studies, each on the pool, and the time each took: on processes
+    they run on a thread while ``run`` draws the figures and runs the serial tables."""
+    from dualrate.reproduce import sensing, tables
+
+    laps: dict[str, float] = {}
+    t = time.perf_counter()
+
+    def done(name: str) -> None:
+        nonlocal t
+        now = time.perf_counter()
+        laps[name], t = now - t, now
+
+    r: dict[str, Any] = {"mband": None, "sens": None}
+    if args.mismatch_seeds:
+        r["mband"] = tables.mismatch_band(
+            sc, args.mismatch_seeds, workers=args.workers, progress="Tables 2-3 spread"
+        )
+    r["fstudy"] = tables.filter_sensitivity(sc, workers=args.workers)
+    done("tables 2-3 spread and filter study")
+    r["t1"] = t1 = tables.table1(sc, default, args.seeds, workers=args.workers, progress="Table 1")
+    done("table 1 Monte Carlo")
+    r["t1h"] = tables.table1(
+        sc,
+        default_h,
+        args.seeds,
+        H=H1,
+        dd_np_from=t1.per_seed,
+        workers=args.workers,
+        progress=f"Table 1, H = {H1}",
+    )
+    done("table 1 with H = M + 1")
+    r["grid"] = tables.grid(sc, args.grid_seeds, workers=args.workers, progress="p x M grid")
+    r["donly"] = tables.delay_only(sc, min(5, args.seeds), workers=args.workers)
+    done("p x M grid")
+    if sens_sc is not None:
+        r["sens"] = sensing.sensing_study(sens_sc, args.sensing_seeds, workers=args.workers)
+        done("sensing table")
+    return r, laps
 
 
 def _clean(obj: Any) -> Any:
