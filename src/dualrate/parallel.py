@@ -38,8 +38,6 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any, TypeVar
 
-from dualrate.errors import InputError
-
 if TYPE_CHECKING:
     from concurrent.futures import Future, ProcessPoolExecutor
 
@@ -277,7 +275,9 @@ def run_tasks(
     if dask is None:
         finished = _on_processes(wrapped, workers)
     else:
-        finished = _on_dask(wrapped, dask, workers)
+        from dualrate.dask_tasks import on_dask
+
+        finished = on_dask(_task, wrapped, dask, workers)
     for i, (result, cpu) in finished:
         out[i] = result
         with _POOL_LOCK:  # another thread's call may add its own
@@ -367,39 +367,3 @@ def _on_processes(
             _ACTIVE -= 1
         for fut in futures:
             fut.cancel()  # after an error: the tasks not started yet
-
-
-def _on_dask(
-    wrapped: list[tuple[Any, ...]], address: str, workers: int
-) -> Iterator[tuple[int, tuple[Any, float]]]:
-    try:
-        from dask.distributed import Client, LocalCluster
-        from dask.distributed import as_completed as dask_completed
-    except ImportError:
-        raise InputError(
-            "--dask", "dask", "needs the optional extra: pip install 'dualrate[dask]'"
-        ) from None
-    cluster = None
-    if address == "local":
-        cluster = LocalCluster(
-            n_workers=workers,
-            threads_per_worker=1,
-            processes=True,
-            host="127.0.0.1",
-            dashboard_address=None,
-        )
-        client = Client(cluster)
-    else:
-        try:
-            client = Client(address, timeout="10s")
-        except (OSError, TimeoutError, ValueError) as exc:
-            raise InputError("--dask", "address", f"cannot reach {address!r}: {exc}") from None
-    try:
-        futs = [client.submit(_task, *w, pure=False) for w in wrapped]
-        index = {f.key: i for i, f in enumerate(futs)}
-        for f in dask_completed(futs):
-            yield index[f.key], f.result()
-    finally:
-        client.close()
-        if cluster is not None:
-            cluster.close()
