@@ -156,3 +156,17 @@ def test_bad_arguments_exit_2(
     assert main(["reproduce", *argv, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "error" in err
+
+
+def test_one_worker_and_two_write_the_same_tables(tmp_path: Path) -> None:
+    """On two processes the studies run on a thread beside the figures and the serial
+    tables; on one, in this process after them: the same numbers either way."""
+    small = ["--seeds", "2", "--grid-seeds", "1", "--mismatch-seeds", "0", "--sensing-seeds", "0"]
+    docs = []
+    for workers in ("1", "2"):
+        d = tmp_path / workers
+        assert main(["reproduce", *small, "--workers", workers, "--out", str(d)]) == 0
+        beyond = _load(d, "beyond.json")
+        assert beyond.pop("timings_s")
+        docs.append([beyond, *(_load(d, f"table{n}.json") for n in (1, 2, 3))])
+    assert docs[0] == docs[1]
