@@ -270,9 +270,9 @@ def test_experiment_ctrl_c_leaves_no_orphans(tmp_path: Path) -> None:
     assert len(seen) >= 3, "remote, relay and local should all have started"
     p.send_signal(signal.SIGINT)
     try:
-        rc = p.wait(60)
+        _, err = p.communicate(timeout=60)
     except subprocess.TimeoutExpired:
         p.kill()
         raise
-    assert rc == 130
+    assert p.returncode == 130, err[-2000:]
     assert [c for c in seen if _alive(c)] == []  # the experiment waited for each child
