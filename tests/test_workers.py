@@ -89,19 +89,19 @@ def test_a_call_on_a_thread_and_one_here_share_the_pool() -> None:
 
     parallel.start_workers(3)
     pool = parallel._pool(3)
-    wait = parallel.in_background(run_tasks, time.sleep, [(0.05,)] * 6 + [(0.0,)], workers=3)
+    bg = parallel.in_background(run_tasks, time.sleep, [(0.05,)] * 6 + [(0.0,)], workers=3)
     here = run_tasks(operator.add, [(i, 1) for i in range(4)], workers=2)
     assert here == [1, 2, 3, 4]
-    assert wait() == [None] * 7
+    assert bg.wait() == [None] * 7
     assert parallel._pool(2) is pool  # not replaced by one of 2
 
 
 def test_in_background_raises_what_the_call_raised() -> None:
     from dualrate.parallel import in_background
 
-    wait = in_background(run_tasks, operator.truediv, [(1, 0)], workers=1)
+    bg = in_background(run_tasks, operator.truediv, [(1, 0)], workers=1)
     with pytest.raises(ZeroDivisionError):
-        wait()
+        bg.wait()
 
 
 def test_the_pool_is_not_replaced_while_a_thread_uses_it() -> None:
@@ -113,17 +113,17 @@ def test_the_pool_is_not_replaced_while_a_thread_uses_it() -> None:
 
     parallel.start_workers(2)
     n = parallel._POOL_SIZE + 1
-    wait = parallel.in_background(run_tasks, time.sleep, [(1.0,), (1.0,)], workers=2)
+    bg = parallel.in_background(run_tasks, time.sleep, [(1.0,), (1.0,)], workers=2)
     deadline = time.monotonic() + 30
     while not parallel._ACTIVE and time.monotonic() < deadline:  # its call has the pool
         time.sleep(0.01)
     with pytest.raises(RuntimeError, match="^workers: the pool is in use"):
         run_tasks(operator.neg, [(1,)] * n, workers=n)
-    assert wait() == [None, None]
+    assert bg.wait() == [None, None]
     assert run_tasks(operator.neg, [(1,)] * n, workers=n) == [-1] * n  # free again: replaced
 
 
-def test_an_interrupted_wait_drops_the_tasks_not_started() -> None:
+def test_an_interrupted_wait_exits_at_once() -> None:
     """Ctrl-C while reproduce waits for its studies: the process exits at once, the tasks
     not started cancelled (else the exit waits for every one: 40 tasks of 2 s on two
     workers, 40 s)."""
@@ -135,12 +135,12 @@ def test_an_interrupted_wait_drops_the_tasks_not_started() -> None:
         "import sys, time\n"
         "from dualrate import parallel\n"
         "parallel.start_workers(2)\n"
-        "wait = parallel.in_background(parallel.run_tasks, time.sleep, [(2.0,)] * 40, workers=2)\n"
+        "bg = parallel.in_background(parallel.run_tasks, time.sleep, [(2.0,)] * 40, workers=2)\n"
         "while not parallel._ACTIVE:  # its tasks are submitted\n"
         "    time.sleep(0.01)\n"
         "try:\n"
         "    print('waiting', flush=True)\n"
-        "    wait()\n"
+        "    bg.wait()\n"
         "except KeyboardInterrupt:\n"
         "    sys.exit(130)\n"
     )
@@ -159,9 +159,10 @@ def test_an_interrupted_wait_drops_the_tasks_not_started() -> None:
         p.wait()
 
 
-def test_an_interrupted_wait_leaves_a_new_pool_to_the_next_call() -> None:
+def test_an_interrupted_wait_leaves_the_pool_to_the_next_call() -> None:
     import signal
     import time
+    from concurrent.futures import CancelledError
 
     from dualrate import parallel
 
@@ -169,14 +170,15 @@ def test_an_interrupted_wait_leaves_a_new_pool_to_the_next_call() -> None:
         raise KeyboardInterrupt
 
     parallel.start_workers(2)
-    wait = parallel.in_background(run_tasks, time.sleep, [(0.5,)] * 8, workers=2)
+    bg = parallel.in_background(run_tasks, time.sleep, [(0.5,)] * 8, workers=2)
     old = signal.signal(signal.SIGALRM, interrupt)
     try:
         signal.setitimer(signal.ITIMER_REAL, 0.3)
         with pytest.raises(KeyboardInterrupt):
-            wait()
+            bg.wait()
     finally:
         signal.setitimer(signal.ITIMER_REAL, 0)
         signal.signal(signal.SIGALRM, old)
-    assert parallel._POOL is None
+    with pytest.raises(CancelledError):  # its tasks not started were cancelled: it ended
+        bg.wait()
     assert run_tasks(operator.neg, [(1,), (2,)], workers=2) == [-1, -2]

@@ -36,7 +36,7 @@ import pickle
 import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
 if TYPE_CHECKING:
     from concurrent.futures import Future, ProcessPoolExecutor
@@ -60,8 +60,8 @@ _POOL_LOCK = threading.RLock()
 _ACTIVE = 0
 """Calls of :func:`run_tasks` on the local pool under way (on any thread)."""
 _THREAD = threading.local()
-"""``dropped``: on a thread of :func:`in_background`, ``[True]`` once its caller was
-interrupted; such a thread gets no pool again."""
+"""On a thread of :func:`in_background`: ``dropped``, ``[True]`` once it was cancelled (it
+gets no pool again), and ``calls``, the futures of its calls (which a cancel cancels)."""
 
 # In a worker:
 _LIMITS: Any = None
@@ -201,16 +201,6 @@ def _context(preload: tuple[str, ...]) -> multiprocessing.context.BaseContext:
     return context
 
 
-def _drop_pool() -> None:
-    """Cancel the tasks of the local pool not started yet and let it go, without waiting
-    for the running ones; the next call makes a new pool."""
-    global _POOL
-    with _POOL_LOCK:
-        pool, _POOL = _POOL, None
-    if pool is not None:
-        pool.shutdown(wait=False, cancel_futures=True)
-
-
 @atexit.register
 def _shutdown() -> None:
     global _POOL
@@ -287,43 +277,65 @@ def run_tasks(
     return out
 
 
-def in_background(fn: Callable[..., R], *args: Any, **kwargs: Any) -> Callable[[], R]:
-    """Start ``fn(*args, **kwargs)`` on a daemon thread and return at once a function that
-    waits for it and returns its result (or raises what it raised).
+class Background(Generic[R]):
+    """A call running on a daemon thread (:func:`in_background`): :meth:`wait` for its
+    result, or :meth:`cancel` it."""
+
+    def __init__(self, fn: Callable[..., R], args: tuple[Any, ...], kwargs: dict[str, Any]):
+        self._box: list[R] = []
+        self._err: list[BaseException] = []
+        self._dropped = [False]
+        self._calls: list[dict[Any, int]] = []  # the futures of its run_tasks calls
+
+        self._done = threading.Event()  # not Thread.join: interrupted, it marks the thread
+        # stopped while it runs (Python 3.11), and a second join returns at once
+
+        def target() -> None:
+            _THREAD.dropped, _THREAD.calls = self._dropped, self._calls
+            try:
+                self._box.append(fn(*args, **kwargs))
+            except BaseException as exc:  # raised again on the caller's thread by wait()
+                self._err.append(exc)
+            finally:
+                self._done.set()
+
+        self._thread = threading.Thread(target=target, name=f"dualrate-{fn.__name__}")
+        self._thread.daemon = True
+        self._thread.start()
+
+    def wait(self) -> R:
+        """The call's result, or what it raised; interrupted (Ctrl-C), :meth:`cancel`."""
+        try:
+            self._done.wait()
+        except BaseException:
+            self.cancel()
+            raise
+        if self._err:
+            raise self._err[0]
+        return self._box[0]
+
+    def cancel(self) -> None:
+        """Cancel its tasks not started yet, or the exit would wait for every one of them
+        (the running ones finish; the pool stays for other calls); its call then raises, and
+        the thread gets no pool again."""
+        with _POOL_LOCK:
+            self._dropped[0] = True
+            for futures in self._calls:
+                for fut in futures:
+                    fut.cancel()
+
+
+def in_background(fn: Callable[..., R], *args: Any, **kwargs: Any) -> Background[R]:
+    """Start ``fn(*args, **kwargs)`` on a daemon thread and return at once.
 
     For a caller whose ``fn`` hands its tasks to the local pool (:func:`run_tasks` with
     more than one worker) while it goes on with its own work in this process: the workers
     run the tasks in the order they were submitted, the background call's first. Its tasks
     must not run in this process (one worker), where they would share its state. The
-    thread is a daemon, so that an interrupted caller does not wait for it at exit.
+    thread is a daemon, so that an interrupted caller does not wait for it at exit; a
+    caller that fails before it waits should :meth:`~Background.cancel` it.
     """
-    box: list[Any] = []
-    err: list[BaseException] = []
-    dropped = [False]
-
-    def target() -> None:
-        _THREAD.dropped = dropped
-        try:
-            box.append(fn(*args, **kwargs))
-        except BaseException as exc:  # raised again on the caller's thread by wait()
-            err.append(exc)
-
-    thread = threading.Thread(target=target, name=f"dualrate-{fn.__name__}", daemon=True)
-    thread.start()
-
-    def wait() -> R:
-        try:
-            thread.join()
-        except BaseException:  # interrupted (Ctrl-C): its tasks not started are dropped,
-            with _POOL_LOCK:  # or the exit would wait for every one of them, and the
-                dropped[0] = True  # thread starts no more
-                _drop_pool()
-            raise
-        if err:
-            raise err[0]
-        return box[0]
-
-    return wait
+    return Background(fn, args, kwargs)
 
 
 def _here(
@@ -356,7 +368,14 @@ def _on_processes(
         pool = _pool(workers)
         _ACTIVE += 1
     try:
-        futures = {pool.submit(_task, *w): i for i, w in enumerate(wrapped)}
+        with _POOL_LOCK:
+            if getattr(_THREAD, "dropped", [False])[0]:  # cancelled meanwhile
+                raise RuntimeError("workers: the call was interrupted")
+            # submitted whole under the lock, so that Background.cancel sees all or none
+            futures = {pool.submit(_task, *w): i for i, w in enumerate(wrapped)}
+            calls = getattr(_THREAD, "calls", None)
+            if calls is not None:
+                calls.append(futures)
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
     except BrokenProcessPool:

@@ -12,7 +12,6 @@ import argparse
 import math
 import sys
 import time
-from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -107,51 +106,56 @@ def run(args: argparse.Namespace) -> int:
     # this process does its own serial part; on one worker they run in this process after
     # it, since their tasks would share its state.
     inputs = (args, sc, sens_sc, default, default_h, H1)
-    wait = in_background(_studies, *inputs) if on_processes else partial(_studies, *inputs)
-    figures.close(figures.figure6(real, sc.network.delay, out / "figure6.png"))
-    figures.close(
-        figures.responses(
-            {k: default[k] for k in ("nominal", "dd-np", "dd-p")},
-            real,
-            "Figure 7: nominal vs DD-NP vs DD-P",
-            out / "figure7.png",
+    studies = in_background(_studies, *inputs) if on_processes else None
+    try:
+        figures.close(figures.figure6(real, sc.network.delay, out / "figure6.png"))
+        figures.close(
+            figures.responses(
+                {k: default[k] for k in ("nominal", "dd-np", "dd-p")},
+                real,
+                "Figure 7: nominal vs DD-NP vs DD-P",
+                out / "figure7.png",
+            )
         )
-    )
-    figures.close(
-        figures.responses(
-            {k: default[k] for k in ("nominal", "di-p")},
-            real,
-            "Figure 8: nominal vs DI-P",
-            out / "figure8.png",
+        figures.close(
+            figures.responses(
+                {k: default[k] for k in ("nominal", "di-p")},
+                real,
+                "Figure 8: nominal vs DI-P",
+                out / "figure8.png",
+            )
         )
-    )
-    t0 = lap("figures 6-8", t0)
+        t0 = lap("figures 6-8", t0)
 
-    mm = tables.mismatch(sc, real, reference=ref)
-    t2, t3 = mm.table2(), mm.table3()
-    fig9 = {"nominal": default["nominal"]}
-    for i, j in ((1, 1), (2, 2)):
-        res = mm.W[i][j]
-        key = f"di-p q={mm.q[j]:g} r={mm.r[i]:g}"
-        fig9[key] = res
-    figures.close(
-        figures.responses(
-            fig9, real, "Figure 9: DI-P under plant/model mismatch", out / "figure9.png"
+        mm = tables.mismatch(sc, real, reference=ref)
+        t2, t3 = mm.table2(), mm.table3()
+        fig9 = {"nominal": default["nominal"]}
+        for i, j in ((1, 1), (2, 2)):
+            res = mm.W[i][j]
+            key = f"di-p q={mm.q[j]:g} r={mm.r[i]:g}"
+            fig9[key] = res
+        figures.close(
+            figures.responses(
+                fig9, real, "Figure 9: DI-P under plant/model mismatch", out / "figure9.png"
+            )
         )
-    )
-    t0 = lap("tables 2-3 + figure 9", t0)
+        t0 = lap("tables 2-3 + figure 9", t0)
 
-    lis = lissajous.run(lis_sc)
-    figures.close(figures.figure12(lis, out / "figure12.png"))
-    u_max = max(float(abs(r.u).max()) for axis in (lis.x, lis.y) for r in axis.values())
-    closure = lis.closure_error("nominal")
-    t0 = lap("Lissajous", t0)
+        lis = lissajous.run(lis_sc)
+        figures.close(figures.figure12(lis, out / "figure12.png"))
+        u_max = max(float(abs(r.u).max()) for axis in (lis.x, lis.y) for r in axis.values())
+        closure = lis.closure_error("nominal")
+        t0 = lap("Lissajous", t0)
 
-    if sens_sc is not None:
-        figures.close(sensing.velocity_figure(sens_sc, out / "figure-velocity.png"))
-        t0 = lap("velocity figure", t0)
+        if sens_sc is not None:
+            figures.close(sensing.velocity_figure(sens_sc, out / "figure-velocity.png"))
+            t0 = lap("velocity figure", t0)
 
-    found, laps = wait()
+        found, laps = _studies(*inputs) if studies is None else studies.wait()
+    except BaseException:  # its tasks not started would keep the exit waiting
+        if studies is not None:
+            studies.cancel()
+        raise
     timings.update(laps)
     if on_processes:
         t0 = lap("waiting for the studies (they ran beside the above)", t0)
