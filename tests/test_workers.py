@@ -170,7 +170,12 @@ def test_an_interrupted_wait_leaves_the_pool_to_the_next_call() -> None:
         raise KeyboardInterrupt
 
     parallel.start_workers(2)
-    bg = parallel.in_background(run_tasks, time.sleep, [(0.5,)] * 8, workers=2)
+    # 40 tasks: those already handed to the workers (up to about twice their number) run
+    # on, the others are cancelled
+    bg = parallel.in_background(run_tasks, time.sleep, [(0.5,)] * 40, workers=2)
+    deadline = time.monotonic() + 30
+    while not parallel._ACTIVE and time.monotonic() < deadline:  # its tasks are submitted
+        time.sleep(0.01)
     old = signal.signal(signal.SIGALRM, interrupt)
     try:
         signal.setitimer(signal.ITIMER_REAL, 0.3)
