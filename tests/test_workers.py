@@ -132,14 +132,14 @@ def test_an_interrupted_wait_exits_at_once() -> None:
     import sys
 
     code = (
-        "import sys, time\n"
+        "import sys, threading, time\n"
         "from dualrate import parallel\n"
         "parallel.start_workers(2)\n"
         "bg = parallel.in_background(parallel.run_tasks, time.sleep, [(2.0,)] * 40, workers=2)\n"
         "while not parallel._ACTIVE:  # its tasks are submitted\n"
         "    time.sleep(0.01)\n"
-        "try:\n"
-        "    print('waiting', flush=True)\n"
+        "try:  # told from a timer, so that the signal comes inside wait()\n"
+        "    threading.Timer(0.2, lambda: print('waiting', flush=True)).start()\n"
         "    bg.wait()\n"
         "except KeyboardInterrupt:\n"
         "    sys.exit(130)\n"

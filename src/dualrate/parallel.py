@@ -60,8 +60,7 @@ _POOL_LOCK = threading.RLock()
 _ACTIVE = 0
 """Calls of :func:`run_tasks` on the local pool under way (on any thread)."""
 _THREAD = threading.local()
-"""On a thread of :func:`in_background`: ``dropped``, ``[True]`` once it was cancelled (it
-gets no pool again), and ``calls``, the futures of its calls (which a cancel cancels)."""
+"""``background``: on a thread of :func:`in_background`, its :class:`Background`."""
 
 # In a worker:
 _LIMITS: Any = None
@@ -284,14 +283,14 @@ class Background(Generic[R]):
     def __init__(self, fn: Callable[..., R], args: tuple[Any, ...], kwargs: dict[str, Any]):
         self._box: list[R] = []
         self._err: list[BaseException] = []
-        self._dropped = [False]
-        self._calls: list[dict[Any, int]] = []  # the futures of its run_tasks calls
-
-        self._done = threading.Event()  # not Thread.join: interrupted, it marks the thread
-        # stopped while it runs (Python 3.11), and a second join returns at once
+        self.cancelled = False  # its thread gets no pool again
+        self.calls: list[dict[Any, int]] = []  # the futures of its run_tasks calls
+        # An Event, not Thread.join: an interrupted join marks the thread stopped while it
+        # runs (Python 3.11), and a second join returns at once.
+        self._done = threading.Event()
 
         def target() -> None:
-            _THREAD.dropped, _THREAD.calls = self._dropped, self._calls
+            _THREAD.background = self
             try:
                 self._box.append(fn(*args, **kwargs))
             except BaseException as exc:  # raised again on the caller's thread by wait()
@@ -299,9 +298,7 @@ class Background(Generic[R]):
             finally:
                 self._done.set()
 
-        self._thread = threading.Thread(target=target, name=f"dualrate-{fn.__name__}")
-        self._thread.daemon = True
-        self._thread.start()
+        threading.Thread(target=target, name=f"dualrate-{fn.__name__}", daemon=True).start()
 
     def wait(self) -> R:
         """The call's result, or what it raised; interrupted (Ctrl-C), :meth:`cancel`."""
@@ -319,8 +316,8 @@ class Background(Generic[R]):
         (the running ones finish; the pool stays for other calls); its call then raises, and
         the thread gets no pool again."""
         with _POOL_LOCK:
-            self._dropped[0] = True
-            for futures in self._calls:
+            self.cancelled = True
+            for futures in self.calls:
                 for fut in futures:
                     fut.cancel()
 
@@ -361,28 +358,27 @@ def _on_processes(
 
     global _ACTIVE
     futures: dict[Future[tuple[Any, float]], int] = {}
+    background: Background[Any] | None = getattr(_THREAD, "background", None)
+    active = False
     _join_start()
-    with _POOL_LOCK:
-        if getattr(_THREAD, "dropped", [False])[0]:
-            raise RuntimeError("workers: the call was interrupted")
-        pool = _pool(workers)
-        _ACTIVE += 1
     try:
+        # One hold of the lock, so that Background.cancel sees all the futures or none.
         with _POOL_LOCK:
-            if getattr(_THREAD, "dropped", [False])[0]:  # cancelled meanwhile
+            if background is not None and background.cancelled:
                 raise RuntimeError("workers: the call was interrupted")
-            # submitted whole under the lock, so that Background.cancel sees all or none
+            pool = _pool(workers)
+            _ACTIVE, active = _ACTIVE + 1, True
             futures = {pool.submit(_task, *w): i for i, w in enumerate(wrapped)}
-            calls = getattr(_THREAD, "calls", None)
-            if calls is not None:
-                calls.append(futures)
+            if background is not None:
+                background.calls.append(futures)
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
     except BrokenProcessPool:
         _shutdown()
         raise
     finally:
-        with _POOL_LOCK:
-            _ACTIVE -= 1
+        if active:
+            with _POOL_LOCK:
+                _ACTIVE -= 1
         for fut in futures:
             fut.cancel()  # after an error: the tasks not started yet

@@ -103,20 +103,6 @@ class Segments:
         )
 
     @cached_property
-    def _by_n(
-        self,
-    ) -> tuple[list[FloatArray], list[FloatArray], list[FloatArray], list[FloatArray]]:
-        """``CA[:n]``, ``CG[:n]``, ``Apow[n]`` and ``Gam[n]`` for every ``n``: the views
-        :meth:`advance` takes, made once (indexing a view costs as much as the product)."""
-        m = len(self.Apow)
-        return (
-            [self.CA[:n] for n in range(m)],
-            [self.CG[:n] for n in range(m)],
-            list(self.Apow),
-            list(self.Gam),
-        )
-
-    @cached_property
     def _stacked(self) -> list[tuple[FloatArray, FloatArray] | None]:
         """``([CA[:n]; Apow[n]], [CG[:n]; Gam[n]])`` by ``n``, each made when first used."""
         return [None] * min(len(self.Apow), _STACKED_MAX + 1)
@@ -138,9 +124,8 @@ class Segments:
             out = m[0] @ x
             out += m[1] * u
             return out[:n], out[n:]
-        CA, CG, Apow, Gam = self._by_n
-        y = CA[n] @ x + CG[n] * u
-        return y, Apow[n] @ x + Gam[n] * u
+        y = self.CA[:n] @ x + self.CG[:n] * u
+        return y, self.Apow[n] @ x + self.Gam[n] * u
 
 
 @dataclass(frozen=True)
