@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import operator
+import os
 from pathlib import Path
 
 import pytest
@@ -149,13 +151,15 @@ def test_an_interrupted_wait_exits_at_once() -> None:
         stdout=subprocess.PIPE,
         text=True,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        start_new_session=True,  # its fork server and workers too, for the kill below
     )
     try:
         assert p.stdout is not None and p.stdout.readline() == "waiting\n"
         p.send_signal(signal.SIGINT)
         assert p.wait(timeout=20) == 130
     finally:
-        p.kill()
+        with contextlib.suppress(ProcessLookupError):  # a failed run leaves none behind
+            os.killpg(p.pid, signal.SIGKILL)
         p.wait()
 
 
