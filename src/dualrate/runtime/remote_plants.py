@@ -1,5 +1,5 @@
-"""A plant's books at the remote: :class:`PlantState`, the session's limits, and its
-waiting time for a measurement (:func:`default_wait_lr`).
+"""A plant's books at the remote: :class:`PlantState`, the session's limits, its waiting
+time for a measurement (:func:`default_wait_lr`) and the plants' waits (:class:`Waits`).
 
 :class:`~dualrate.runtime.remote_session.RemoteSession` keeps one :class:`PlantState` per
 ``(plant_id, session)``: its row of the controller table, where to answer, the period it
@@ -8,6 +8,7 @@ expects next, the arrivals it learns the period grid from, and its counters.
 
 from __future__ import annotations
 
+import heapq
 import math
 from collections import deque
 from dataclasses import dataclass, field
@@ -83,6 +84,62 @@ class PlantState:
             self.base = min(offsets)
         elif offset < self.base:
             self.base = offset
+
+
+class Waits:
+    """The plants' waiting times: a heap of ``(deadline, order, key, k)``, one pushed per
+    period a plant waits for (:meth:`add`). An entry is live while its plant, still in
+    ``plants``, waits for that period (``next_k == k``); a measurement that came in time
+    leaves its entry stale, and :meth:`next` drops the stale ones at the top, so that they
+    do not wake the adapter for nothing.
+
+    >>> plants = {(1, 5): PlantState(row=0, addr=None, next_k=3)}
+    >>> w = Waits(plants)
+    >>> w.add(1.0, (1, 5), 2); w.add(2.0, (1, 5), 3)
+    >>> w.next()  # period 2 is answered (next_k = 3): its wait is dropped
+    2.0
+    >>> [(k, st.row) for st, _, k in w.due(2.5, 10)], w.next()
+    ([(3, 0)], None)
+    """
+
+    def __init__(self, plants: dict[PlantKey, PlantState]) -> None:
+        self._plants = plants
+        self._heap: list[tuple[float, int, PlantKey, int]] = []
+        self._n = 0
+
+    def add(self, deadline: float, key: PlantKey, k: int) -> None:
+        """The plant of ``key`` waits for period ``k`` until ``deadline``."""
+        self._n += 1
+        heapq.heappush(self._heap, (deadline, self._n, key, k))
+
+    def next(self) -> float | None:
+        """The earliest live deadline, or ``None`` when no plant waits."""
+        heap, plants = self._heap, self._plants
+        while heap:
+            _, _, key, k = heap[0]
+            st = plants.get(key)
+            if st is not None and st.next_k == k:
+                return heap[0][0]
+            heapq.heappop(heap)
+        return None
+
+    def due(self, now: float, limit: int) -> list[tuple[PlantState, PlantKey, int]]:
+        """The live waits expired by ``now``, removed, in deadline order: at most ``limit``,
+        and at most one per plant (a plant's next period waits for the next call)."""
+        items: list[tuple[PlantState, PlantKey, int]] = []
+        seen: set[int] = set()
+        heap, plants = self._heap, self._plants
+        while heap and heap[0][0] <= now and len(items) < limit:
+            key, k = heap[0][2], heap[0][3]
+            st = plants.get(key)
+            if st is not None and id(st) in seen:
+                break
+            heapq.heappop(heap)
+            if st is None or st.next_k != k:
+                continue
+            seen.add(id(st))
+            items.append((st, key, k))
+        return items
 
 
 def default_wait_lr(config: ControllerConfig, delay_upper: float) -> float:

@@ -52,7 +52,6 @@ Examples
 
 from __future__ import annotations
 
-import heapq
 from collections import Counter
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -73,6 +72,7 @@ from dualrate.runtime.remote_plants import (
     TIMER_BATCH,
     PlantKey,
     PlantState,
+    Waits,
 )
 from dualrate.runtime.remote_table import ControllerTable
 from dualrate.strategies import Strategy
@@ -152,8 +152,7 @@ class RemoteSession:
         self.wait = wait_lr * time_scale
         self.plants: dict[PlantKey, PlantState] = {}
         self.counts: Counter[str] = Counter()
-        self._heap: list[tuple[float, int, PlantKey, int]] = []
-        self._n = 0
+        self._waits = Waits(self.plants)
         self._outbox: list[tuple[int, int, int, tuple[float, ...], bool, Any]] = []
         self._next_sweep: float | None = None
         self.table = ControllerTable(system, strategy)
@@ -165,28 +164,16 @@ class RemoteSession:
 
     # -- time ------------------------------------------------------------------------------
     def get_timer(self) -> float | None:
-        """The next waiting time to expire (session time), or ``None`` when none runs."""
-        return self._heap[0][0] if self._heap else None
+        """The next waiting time to expire (session time), or ``None`` when none runs (a
+        measurement that came in time leaves no wait: :class:`Waits`)."""
+        return self._waits.next()
 
     def handle_timer(self, now: float) -> None:
         """Waiting times expired (:meth:`get_timer` ``<= now``): send each plant its
         estimated packet, as one batch of at most :data:`TIMER_BATCH` (one per plant), so
         that the adapter can go back to its socket between them."""
         self._sweep(now)
-        items: list[tuple[PlantState, PlantKey, int]] = []
-        seen: set[int] = set()
-        heap = self._heap
-        while heap and heap[0][0] <= now and len(items) < TIMER_BATCH:
-            key, k = heap[0][2], heap[0][3]
-            st = self.plants.get(key)
-            if st is not None and id(st) in seen:
-                break  # its next period: in the next batch
-            heapq.heappop(heap)
-            if st is None or st.next_k != k:
-                continue
-            seen.add(id(st))
-            items.append((st, key, k))
-        for table, part in self._by_table(items):
+        for table, part in self._by_table(self._waits.due(now, TIMER_BATCH)):
             sending, u_pi = table.on_timeouts(
                 np.array([st.row for st, _, _ in part]), np.array([k for _, _, k in part])
             )
@@ -352,8 +339,7 @@ class RemoteSession:
         self._retired.clear()
 
     def _schedule(self, st: PlantState, key: PlantKey, k: int) -> None:
-        self._n += 1
-        heapq.heappush(self._heap, (st.base + k * self.period + self.wait, self._n, key, k))
+        self._waits.add(st.base + k * self.period + self.wait, key, k)
 
     def _sweep(self, now: float) -> None:
         """Forget the plants silent for :data:`EXPIRE_S` (looked for every :data:`SWEEP_S`)."""
