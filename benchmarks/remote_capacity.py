@@ -26,7 +26,8 @@ it sent the measurement, over the measurements sent. Each sender sends its plant
 from ``--sockets`` source ports (default 16; plant i always from the same one), so that the
 kernel's ``SO_REUSEPORT`` balancing, by 4-tuple, spreads them. ``--workers N`` runs
 ``dualrate remote --workers N`` (1: the option is not passed, so that the benchmark also
-runs an older remote); ``--batch-window MS`` passes the remote's own (0: not passed).
+runs an older remote); ``--batch-window MS`` passes the remote's own (``0``: answer at once;
+not given: the remote's default, ``auto``, which batches while the remote is busy).
 """
 
 from __future__ import annotations
@@ -159,22 +160,23 @@ def sender(
     )
 
 
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of ``pid`` and its live descendants (``/proc``), seconds."""
+def cpu_seconds(pid: int) -> tuple[float, float]:
+    """User and system CPU time of ``pid`` and its live descendants (``/proc``), seconds."""
     tick = os.sysconf("SC_CLK_TCK")
-    total = 0.0
+    user = system = 0.0
     todo = [pid]
     while todo:
         p = todo.pop()
         try:
             fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
-            total += (int(fields[11]) + int(fields[12])) / tick
+            user += int(fields[11]) / tick
+            system += int(fields[12]) / tick
             for task in Path(f"/proc/{p}/task").iterdir():
                 kids = (task / "children").read_text().split()
                 todo.extend(int(c) for c in kids)
         except (FileNotFoundError, ProcessLookupError):
             continue
-    return total
+    return user, system
 
 
 def scenario_text(sensing: str) -> str:
@@ -194,7 +196,10 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--sockets", type=int, default=16, help="source ports per sender")
     ap.add_argument(
-        "--batch-window", type=float, default=0.0, help="the remote's --batch-window, wall ms"
+        "--batch-window",
+        type=float,
+        default=None,
+        help="the remote's --batch-window, wall ms (default: not passed, the remote's auto)",
     )
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="dualrate-capacity-"))
@@ -225,7 +230,7 @@ def main() -> int:
             "--max-wall",
             str(args.seconds + 120),
             *(("--workers", str(args.workers)) if args.workers != 1 else ()),
-            *(("--batch-window", str(args.batch_window)) if args.batch_window else ()),
+            *(("--batch-window", str(args.batch_window)) if args.batch_window is not None else ()),
         ],
         stdout=subprocess.PIPE,
         text=True,
@@ -290,15 +295,23 @@ def main() -> int:
     p99 = lat[int(0.99 * (len(lat) - 1))] * 1e3 if lat else float("nan")
     print(f"answered within NT      {in_period:10d}  ({in_period / max(sent, 1):.4%} of sent)")
     print(f"answer latency ms: p50 {p50:.3f}, p99 {p99:.3f}")
-    cpu = cpu1 - cpu0
+    user, system = cpu1[0] - cpu0[0], cpu1[1] - cpu0[1]
+    cpu = user + system
     print(
         f"remote CPU over the load {cpu:8.3f} s: {cpu / max(measured, 1) * 1e6:.2f} us per "
         f"answered measurement, {cpu / max(pk['recv_lr'], 1) * 1e6:.2f} us per datagram read "
         f"({cpu / dur:.1%} of one core), load average {os.getloadavg()[0]:.2f}"
     )
+    print(
+        f"  of which user {user / max(measured, 1) * 1e6:.2f} us, system (the kernel's: "
+        f"the sockets) {system / max(measured, 1) * 1e6:.2f} us per answered measurement"
+    )
     if "batches" in st:
         b = st["batches"]
-        print(f"remote batches          {b['n']:10d}  (mean {b['mean']} datagrams)")
+        windowed = (
+            f", {b['windowed']} after a {b['window_ms']} ms window" if "windowed" in b else ""
+        )
+        print(f"remote batches          {b['n']:10d}  (mean {b['mean']} datagrams{windowed})")
     for w in st.get("workers", []):
         print(
             f"  worker pid {w['pid']}: recv_lr {w['packets']['recv_lr']}, "

@@ -238,3 +238,61 @@ def test_the_servers_window_lets_a_batch_gather(monkeypatch: pytest.MonkeyPatch)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
         with pytest.raises(ValueError, match="^window: must be non-negative"):
             RemoteServer(session, other, window=-1.0)
+
+
+def test_an_adaptive_window_is_taken_only_after_a_busy_read(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """With ``adaptive``, a read of one datagram leaves the next read at once; a read that
+    found ``BUSY`` or more waiting makes the next read wait for the window (the datagrams
+    are sent from the server's ``stop`` check, between its reads, so no clock decides)."""
+    import socket
+
+    from dualrate.runtime import remote as remote_module
+    from dualrate.runtime.remote import BUSY, RemoteServer
+
+    sys_ = system("state")
+    fingerprint = Fingerprint.of(sys_, get("di-p")).digest
+
+    def measurement(pid: int, k: int) -> bytes:
+        d = P.Datagram.measurement(
+            plant_id=pid, session=40 + pid, seq=k, k=k, sent_at=0.0, y=0.0, x=(0.0, 0.0),
+            u_last=0.0, fingerprint=fingerprint,
+        )  # fmt: skip
+        return P.encode(d, KEY)
+
+    # The reads: plant 1 alone, then BUSY plants at once, then plant 1 twice alone.
+    phases = [
+        [measurement(1, 0)],
+        [measurement(p, 0) for p in range(2, BUSY + 2)],
+        [measurement(1, 1)],
+        [measurement(1, 2)],
+    ]
+    server_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    server_sock.bind(("127.0.0.1", 0))
+    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    client.bind(("127.0.0.1", 0))
+    addr = server_sock.getsockname()
+    session = RemoteSession(sys_, get("di-p"), KEY, wait_lr=WAIT, session_id=9)
+    server = RemoteServer(session, server_sock, window=0.01, adaptive=True)
+    windows: list[tuple[int, float]] = []  # (datagrams read before, seconds)
+    monkeypatch.setattr(remote_module.time, "sleep", lambda s: windows.append((server.read, s)))
+    sent = [0]
+    bounds = np.cumsum([len(p) for p in phases]).tolist()
+
+    def stop() -> bool:
+        if sent[0] < len(phases) and server.read == ([0, *bounds])[sent[0]]:
+            for data in phases[sent[0]]:
+                client.sendto(data, addr)
+            sent[0] += 1
+        return server.read >= bounds[-1]
+
+    try:
+        server.run(stop, max_wall=30.0)
+    finally:
+        server_sock.close()
+    client.close()
+    assert server.batches == len(phases)
+    assert server.read == bounds[-1]
+    assert windows == [(bounds[1], 0.01)]  # only the read after the busy one waited
+    assert server.stats()["batches"]["windowed"] == 1

@@ -66,12 +66,14 @@ def register(sub: Any) -> None:
     )
     p.add_argument(
         "--batch-window",
-        type=opt.finite,
-        default=0.0,
-        metavar="MS",
+        type=_window,
+        default="auto",
+        metavar="MS|auto",
         help="wall ms to let the datagrams of a batch gather before answering them together "
-        "(default 0: at once); every answer waits up to MS more, and a remote serving many "
-        "plants spends less CPU per measurement",
+        "(0: at once); every answer waits up to MS more, and a remote serving many plants "
+        "spends less CPU per measurement. Default auto: NT/40 (at most a quarter of the "
+        "waiting time), taken only while the remote is busy (a read found 4 or more "
+        "datagrams waiting); one plant, or two axes, are answered at once",
     )
     p.add_argument(
         "--axes",
@@ -87,7 +89,7 @@ def run(args: argparse.Namespace) -> int:
     from dualrate.runtime.local import stderr_line
     from dualrate.runtime.netaddr import parse_addr
     from dualrate.runtime.realtime import enter_realtime
-    from dualrate.runtime.remote import RemoteServer
+    from dualrate.runtime.remote import RemoteServer, auto_window
     from dualrate.runtime.remote_plants import default_wait_lr
     from dualrate.runtime.remote_session import RemoteSession
     from dualrate.runtime.remote_workers import bind_group, run_workers
@@ -115,7 +117,12 @@ def run(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise InputError("--workers", "workers", "must be at least 1")
     wait_ms = 1e3 * wait * args.time_scale
-    if not 0 <= args.batch_window < wait_ms:
+    adaptive = args.batch_window == "auto"
+    if adaptive:
+        window = auto_window(sc.config.timing.NT * args.time_scale, wait * args.time_scale)
+    elif 0 <= args.batch_window < wait_ms:
+        window = args.batch_window / 1e3
+    else:
         raise InputError(
             "--batch-window", "MS", f"must be in [0, {wait_ms:g}), below the waiting time (wall ms)"
         )
@@ -139,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
             systems=systems,
             log=stderr_line,
         )
-        server = RemoteServer(session, sock, window=args.batch_window / 1e3)
+        server = RemoteServer(session, sock, window=window, adaptive=adaptive)
         if tick is not None:
             servers.append(server)
         try:
@@ -188,3 +195,12 @@ def run(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     return 0
+
+
+def _window(text: str) -> float | str:
+    """``--batch-window``: ``auto`` or a finite number of ms.
+
+    >>> _window("auto"), _window("2.5")
+    ('auto', 2.5)
+    """
+    return "auto" if text == "auto" else opt.finite(text)

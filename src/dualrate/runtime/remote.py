@@ -11,7 +11,14 @@ Compute time per packet (``compute_ms``): the time of a batch, from the session'
 the last datagram sent, divided by the datagrams in it, counted once per datagram (a batch
 of ``n`` gives ``n`` samples of its time over ``n``); ``compute_timeout_ms`` the same per
 estimated packet. ``cpu_s`` is the process's own CPU time (user + system) since the server
-started, ``batches`` the batches' count and mean size.
+started, ``batches`` the batches' count, mean size, and how many were gathered by the window.
+
+The batch window (``window``) lets the datagrams of a batch gather before they are read, so
+that the vectorised call's fixed cost is shared by more of them; every answer then waits up
+to the window more. With ``adaptive`` (``dualrate remote``'s default) the window is taken only
+while the remote is busy: after a read that found at least :data:`BUSY` datagrams waiting,
+which a remote answering them one by one never does. A remote of one plant, or of the two
+axes, reads one or two at a time and answers at once; one of thousands batches its reads.
 """
 
 from __future__ import annotations
@@ -38,6 +45,19 @@ READS = 4096
 
 _TIMERS = 4  # batches of expired waiting times handled per wake-up, at most
 
+BUSY = 4
+"""Datagrams found waiting by one read from which an adaptive window is taken before the next."""
+
+
+def auto_window(NT: float, wait: float) -> float:
+    """The adaptive batch window (wall s) for a period ``NT`` and a waiting time ``wait`` (wall
+    s): ``NT / 40``, at most a quarter of the waiting time.
+
+    >>> auto_window(0.2, 0.08)
+    0.005
+    """
+    return min(NT / 40, wait / 4)
+
 
 class RemoteServer:
     """Runs a :class:`RemoteSession` on a bound UDP socket (session time: ``time.monotonic``).
@@ -52,14 +72,24 @@ class RemoteServer:
         Wall seconds to let a batch gather once a datagram is waiting, before reading it
         (0: read at once). Every answer waits up to ``window`` more; the batches are larger,
         so that the vectorised call's fixed cost is shared by more measurements.
+    adaptive : bool
+        Take the window only after a read that found at least :data:`BUSY` datagrams.
     """
 
-    def __init__(self, session: RemoteSession, sock: socket.socket, window: float = 0.0) -> None:
+    def __init__(
+        self,
+        session: RemoteSession,
+        sock: socket.socket,
+        window: float = 0.0,
+        adaptive: bool = False,
+    ) -> None:
         if not window >= 0:
             raise ValueError("window: must be non-negative")
         self.session = session
         self.sock = sock
         self.window = window
+        self.adaptive = adaptive
+        self.windowed = 0
         self.compute = array("d")
         self.compute_timeout = array("d")
         self.errors: Counter[str] = Counter()
@@ -90,6 +120,7 @@ class RemoteServer:
         recv = sock.recvfrom
         mono, perf = time.monotonic, time.perf_counter
         end = mono() + max_wall
+        busy = not self.adaptive  # whether the next read waits for the window
         while not stop():
             now = mono()
             if now >= end:
@@ -98,8 +129,9 @@ class RemoteServer:
             timeout = 0.2 if timer is None else min(0.2, max(0.0, timer - now))
             ready, _, _ = select.select([sock], [], [], timeout)
             if ready:
-                if self.window:
+                if self.window and busy:
                     time.sleep(self.window)
+                    self.windowed += 1
                 batch = []
                 for _ in range(READS):
                     try:
@@ -109,6 +141,8 @@ class RemoteServer:
                     except OSError:
                         self.errors["recv_errors"] += 1
                         break
+                if self.adaptive:
+                    busy = len(batch) >= BUSY
                 if batch:
                     t0 = perf()
                     now = mono()
@@ -151,6 +185,9 @@ class RemoteServer:
             "batches": {
                 "n": self.batches,
                 "mean": round(self.read / max(1, self.batches), 2),
+                "windowed": self.windowed,
+                "window_ms": round(self.window * 1e3, 3),
+                "adaptive": self.adaptive,
             },
             "wait_lr_s": s["wait_lr_s"],
             "packets": packets,

@@ -164,7 +164,9 @@ def merge_stats(parts: list[dict], compute: array, compute_timeout: array) -> di
     out["wall_s"] = max(p.get("wall_s", 0.0) for p in parts)
     n = sum(p["batches"]["n"] for p in parts)
     read = sum(p["batches"]["n"] * p["batches"]["mean"] for p in parts)
-    out["batches"] = {"n": n, "mean": round(read / max(1, n), 2)}
+    windowed = sum(p["batches"].get("windowed", 0) for p in parts)
+    out["batches"] = dict(parts[0]["batches"], n=n, mean=round(read / max(1, n), 2))
+    out["batches"]["windowed"] = windowed
     out["compute_ms"] = percentiles_ms(compute)
     out["compute_timeout_ms"] = percentiles_ms(compute_timeout)
     out["plants"] = {k: v for p in parts for k, v in p["plants"].items()}
