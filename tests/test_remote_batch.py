@@ -196,56 +196,15 @@ def test_the_remotes_encoder_gives_the_bytes_of_encode(
     assert P.encode_control(**fields, u_pi=tuple(u_pi), key=key) == want
 
 
-def test_the_servers_window_lets_a_batch_gather(monkeypatch: pytest.MonkeyPatch) -> None:
-    """With ``window``, a datagram waiting wakes the server, which lets the window pass
-    before it reads: the datagrams that arrive meanwhile (sent here from inside the
-    window's sleep, so no clock decides) are answered in the same batch."""
-    import socket
-
-    from dualrate.runtime import remote as remote_module
-    from dualrate.runtime.remote import RemoteServer
-
-    sys_ = system("state")
-    items = [a for a in arrivals(sys_, 5, "di-p") if a[3].k == 0][:4]
-    assert len(items) >= 2
-    server_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    server_sock.bind(("127.0.0.1", 0))
-    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    client.bind(("127.0.0.1", 0))
-    addr = server_sock.getsockname()
-    session = RemoteSession(sys_, get("di-p"), KEY, wait_lr=WAIT, session_id=9)
-    server = RemoteServer(session, server_sock, window=0.01)
-    windows: list[float] = []
-
-    def window(seconds: float) -> None:
-        windows.append(seconds)
-        for _, data, _, _ in items[1:]:  # arrive within the window
-            client.sendto(data, addr)
-
-    monkeypatch.setattr(remote_module.time, "sleep", window)
-    client.sendto(items[0][1], addr)
-    try:
-        server.run(lambda: server.read >= len(items), max_wall=30.0)
-    finally:
-        server_sock.close()
-    client.settimeout(5.0)
-    answers = [P.decode(client.recv(P.MAX_SIZE), KEY) for _ in items]
-    client.close()
-    assert windows == [0.01]
-    assert (server.batches, server.read) == (1, len(items))
-    assert sorted(d.plant_id for d in answers) == sorted(m.plant_id for *_, m in items)
-    assert all(d.measured for d in answers)
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
-        with pytest.raises(ValueError, match="^window: must be non-negative"):
-            RemoteServer(session, other, window=-1.0)
-
-
-def test_an_adaptive_window_is_taken_only_after_a_busy_read(
-    monkeypatch: pytest.MonkeyPatch,
+@pytest.mark.parametrize("adaptive", [False, True])
+def test_the_window_keeps_reads_apart_and_adapts_to_a_busy_remote(
+    monkeypatch: pytest.MonkeyPatch, adaptive: bool
 ) -> None:
-    """With ``adaptive``, a read of one datagram leaves the next read at once; a read that
-    found ``BUSY`` or more waiting makes the next read wait for the window (the datagrams
-    are sent from the server's ``stop`` check, between its reads, so no clock decides)."""
+    """A datagram waiting within a window of the last read is read at the window's end, with
+    the datagrams that arrive meanwhile (sent here from inside the wait, so no clock
+    decides): one batch. With ``adaptive``, only a read that found ``BUSY`` or more waiting
+    makes the next one wait. The datagrams of each read are sent from the server's ``stop``
+    check, right after the read before (well within the window of 5 s)."""
     import socket
 
     from dualrate.runtime import remote as remote_module
@@ -261,24 +220,34 @@ def test_an_adaptive_window_is_taken_only_after_a_busy_read(
         )  # fmt: skip
         return P.encode(d, KEY)
 
-    # The reads: plant 1 alone, then BUSY plants at once, then plant 1 twice alone.
+    # The reads: plant 1 alone; BUSY plants at once; plant 1 with BUSY more plants, these
+    # sent from inside the wait before that read; plant 1 alone.
+    late = [measurement(p, 0) for p in range(BUSY + 2, 2 * BUSY + 2)]
     phases = [
         [measurement(1, 0)],
         [measurement(p, 0) for p in range(2, BUSY + 2)],
         [measurement(1, 1)],
         [measurement(1, 2)],
     ]
+    bounds = np.cumsum([len(p) for p in phases]).tolist()  # datagrams read after each read
+    bounds[2:] = [b + len(late) for b in bounds[2:]]
     server_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     server_sock.bind(("127.0.0.1", 0))
     client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     client.bind(("127.0.0.1", 0))
     addr = server_sock.getsockname()
     session = RemoteSession(sys_, get("di-p"), KEY, wait_lr=WAIT, session_id=9)
-    server = RemoteServer(session, server_sock, window=0.01, adaptive=True)
+    server = RemoteServer(session, server_sock, window=5.0, adaptive=adaptive)
     windows: list[tuple[int, float]] = []  # (datagrams read before, seconds)
-    monkeypatch.setattr(remote_module.time, "sleep", lambda s: windows.append((server.read, s)))
+
+    def wait(seconds: float) -> None:
+        windows.append((server.read, seconds))
+        if server.read == bounds[1]:  # plant 1's second measurement is waiting
+            for data in late:
+                client.sendto(data, addr)
+
+    monkeypatch.setattr(remote_module.time, "sleep", wait)
     sent = [0]
-    bounds = np.cumsum([len(p) for p in phases]).tolist()
 
     def stop() -> bool:
         if sent[0] < len(phases) and server.read == ([0, *bounds])[sent[0]]:
@@ -291,8 +260,18 @@ def test_an_adaptive_window_is_taken_only_after_a_busy_read(
         server.run(stop, max_wall=30.0)
     finally:
         server_sock.close()
+    client.settimeout(5.0)
+    answers = [P.decode(client.recv(P.MAX_SIZE), KEY) for _ in range(bounds[-1])]
     client.close()
-    assert server.batches == len(phases)
-    assert server.read == bounds[-1]
-    assert windows == [(bounds[1], 0.01)]  # only the read after the busy one waited
-    assert server.stats()["batches"]["windowed"] == 1
+    assert all(d.measured for d in answers)
+    assert sorted(d.plant_id for d in answers) == [1, 1, 1, *range(2, 2 * BUSY + 2)]
+    # With a fixed window every read but the first waited; with an adaptive one, the reads
+    # after the two busy ones. The third read has plant 1's measurement and the late ones.
+    want = [0, 1, 2] if not adaptive else [1, 2]
+    assert [bounds.index(r) for r, _ in windows] == want
+    assert all(0 < s < 5.0 for _, s in windows)  # the window's rest, from the last read
+    assert (server.batches, server.read) == (len(phases), bounds[-1])
+    assert server.stats()["batches"]["windowed"] == len(want)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as other:
+        with pytest.raises(ValueError, match="^window: must be non-negative"):
+            RemoteServer(session, other, window=-1.0)

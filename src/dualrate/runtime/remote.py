@@ -14,11 +14,15 @@ estimated packet. ``cpu_s`` is the process's own CPU time (user + system) since 
 started, ``batches`` the batches' count, mean size, and how many were gathered by the window.
 
 The batch window (``window``) lets the datagrams of a batch gather before they are read, so
-that the vectorised call's fixed cost is shared by more of them; every answer then waits up
-to the window more. With ``adaptive`` (``dualrate remote``'s default) the window is taken only
-while the remote is busy: after a read that found at least :data:`BUSY` datagrams waiting,
-which a remote answering them one by one never does. A remote of one plant, or of the two
-axes, reads one or two at a time and answers at once; one of thousands batches its reads.
+that the vectorised call's fixed cost is shared by more of them: the socket is read at most
+once a window (a datagram waiting less than a window after the last read waits for the
+window's end), and every answer waits up to the window more. The window runs from the last
+read, not from the end of its answers, so that a busy remote's reads stay a window apart
+(a wait after the answers would add to their time, and the batch, the answers' time and the
+wait would grow together). With ``adaptive`` (``dualrate remote``'s default) the window is
+kept only while the remote is busy: after a read that found at least :data:`BUSY` datagrams
+waiting, which a remote answering them one by one never does. A remote of one plant, or of
+the two axes, reads one or two at a time and answers at once; one of thousands batches.
 """
 
 from __future__ import annotations
@@ -69,9 +73,9 @@ class RemoteServer:
     sock : socket.socket
         A bound UDP socket.
     window : float
-        Wall seconds to let a batch gather once a datagram is waiting, before reading it
-        (0: read at once). Every answer waits up to ``window`` more; the batches are larger,
-        so that the vectorised call's fixed cost is shared by more measurements.
+        Wall seconds between two reads of the socket, at least (0: read at once). Every
+        answer waits up to ``window`` more; the batches are larger, so that the vectorised
+        call's fixed cost is shared by more measurements.
     adaptive : bool
         Take the window only after a read that found at least :data:`BUSY` datagrams.
     """
@@ -121,6 +125,7 @@ class RemoteServer:
         mono, perf = time.monotonic, time.perf_counter
         end = mono() + max_wall
         busy = not self.adaptive  # whether the next read waits for the window
+        last = -math.inf  # when the socket was last read (perf)
         while not stop():
             now = mono()
             if now >= end:
@@ -129,9 +134,10 @@ class RemoteServer:
             timeout = 0.2 if timer is None else min(0.2, max(0.0, timer - now))
             ready, _, _ = select.select([sock], [], [], timeout)
             if ready:
-                if self.window and busy:
-                    time.sleep(self.window)
+                if self.window and busy and (rest := last + self.window - perf()) > 0:
+                    time.sleep(rest)
                     self.windowed += 1
+                last = perf()
                 batch = []
                 for _ in range(READS):
                     try:
