@@ -245,8 +245,29 @@ def test_a_local_waiting_for_its_instant_ends_when_the_experiment_stops(tmp_path
     finally:
         children.stop_all()
     # What holds under any load: it was not SIGKILLed. Given the grace to exit on its own it
-    # exits 2 with one line; a SIGTERM sent after the grace may find it exiting.
-    assert p.returncode in (2, -signal.SIGTERM)
+    # exits 2 with one line; a SIGTERM sent after the grace may find it exiting, or still
+    # waiting (it then ends as an interrupted local does, 0).
+    assert p.returncode in (0, 2, -signal.SIGTERM)
     if p.returncode == 2:
         err = (tmp_path / "local.err").read_text().strip().splitlines()
         assert err[-1].startswith("dualrate local: error: --start-at: stdin: not a number")
+
+
+def test_a_local_waiting_for_its_instant_ends_on_sigterm(tmp_path: Path) -> None:
+    """SIGTERM while ``--start-at -`` waits for its line (stdin left open) ends the local
+    as an interrupted run: exit 0, its stats complete with the reason, no period run. A
+    blocking ``readline`` is resumed after the handler and would wait for ever."""
+    children = Children()
+    files = ["--log", str(tmp_path / "l.csv"), "--stats", str(tmp_path / "l.json")]
+    args = ["local", "--scenario", "lissajous", "--axis", "x", "--remote", "127.0.0.1:9",
+            "--insecure", "--duration", "1", "--start-at", "-", *files]  # fmt: skip
+    p = children.start("local x", args, tmp_path / "local.err", stdin=True)
+    try:
+        _read_line("local x", p, tmp_path / "local.err", "dualrate local: ready", 120.0)
+        p.send_signal(signal.SIGTERM)
+        code = p.wait(60)  # stdin still open: only the signal can end it
+    finally:
+        children.stop_all()
+    assert code == 0, (tmp_path / "local.err").read_text()
+    stats = json.loads((tmp_path / "l.json").read_text())
+    assert (stats["complete"], stats["reason"]) == (False, "interrupted (SIGTERM)")

@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import select
 import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -26,11 +29,33 @@ def _instant(text: str) -> float:
     return READY if text == "-" else opt.finite(text)
 
 
-def _instant_from_stdin() -> float:
+def _instant_from_stdin(stop: Callable[[], bool]) -> float | None:
     """Say ``ready`` on stdout, then read the instant of scenario time 0 from stdin (the
-    experiment that started the locals of several axes gives it once all are set up)."""
+    experiment that started the locals of several axes gives it once all are set up);
+    ``None`` if ``stop()`` came first (a signal: the local then ends before it starts).
+
+    The line is awaited with ``select``, ``stop()`` looked at every 0.1 s: a blocking
+    ``readline`` is resumed after a signal's handler returns, so SIGTERM would not end it.
+    """
     print("dualrate local: ready", flush=True)
-    line = sys.stdin.readline()
+    try:
+        fd = sys.stdin.fileno()
+    except (AttributeError, OSError, ValueError):  # no descriptor (replaced): read it as is
+        return _instant_line(sys.stdin.readline())
+    line = b""
+    while not line.endswith(b"\n"):
+        if stop():
+            return None
+        ready, _, _ = select.select([fd], [], [], 0.1)
+        if ready:
+            part = os.read(fd, 64)
+            if not part:
+                break  # end of input: the line so far, if any
+            line += part
+    return _instant_line(line.decode(errors="replace"))
+
+
+def _instant_line(line: str) -> float:
     try:
         return opt.finite(line.strip())
     except argparse.ArgumentTypeError as exc:
@@ -217,7 +242,7 @@ def run(args: argparse.Namespace) -> int:
     clock = ScaledClock(args.time_scale, time.monotonic() + 0.02)
     sched = enter_realtime(args.rt_priority)
     if args.start_at == READY:
-        args.start_at = _instant_from_stdin()
+        args.start_at = _instant_from_stdin(stop)
     node = LocalNode(
         session,
         plant,
