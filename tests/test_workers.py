@@ -191,3 +191,64 @@ def test_an_interrupted_wait_leaves_the_pool_to_the_next_call() -> None:
     with pytest.raises(CancelledError):  # its tasks not started were cancelled: it ended
         bg.wait()
     assert run_tasks(operator.neg, [(1,), (2,)], workers=2) == [-1, -2]
+
+
+def _children(pid: int) -> list[int]:
+    try:
+        tasks = Path(f"/proc/{pid}/task").iterdir()
+        return [int(c) for t in tasks for c in (t / "children").read_text().split()]
+    except (FileNotFoundError, ProcessLookupError):
+        return []
+
+
+def _maps(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/maps").read_bytes()
+    except (FileNotFoundError, ProcessLookupError):
+        return b""
+
+
+@pytest.mark.parametrize("after", ["server", "workers"])
+def test_ctrl_c_while_the_workers_start_is_one_line(tmp_path: Path, after: str) -> None:
+    """A terminal's Ctrl-C (SIGINT to the whole process group) while the fork server
+    imports the engine, or once the workers are forked, ends ``montecarlo --workers 2``
+    with exit 130 and its one line: no traceback from the server, a worker or the
+    executor's exit, and no process left. The signal is sent when the processes are seen
+    (``/proc``), not after a time."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    argv = [sys.executable, "-m", "dualrate.cli", "montecarlo", "--runs", "20000",
+            "--workers", "2", "--out", str(tmp_path / "mc")]  # fmt: skip
+    p = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
+                         start_new_session=True)  # fmt: skip
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and p.poll() is None:
+            kids = _children(p.pid)
+            server = [c for c in kids if b"forkserver" in Path(f"/proc/{c}/cmdline").read_bytes()]
+            # The server is importing once it has numpy (the engine takes longer after it).
+            if after == "server" and server and b"numpy" in _maps(server[0]):
+                break
+            if after == "workers" and server and len(_children(server[0])) >= 2:
+                break
+            time.sleep(0.002)
+        os.killpg(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=120)
+        left = True  # the server and the workers end with it (the group empties)
+        deadline = time.monotonic() + 30
+        while left and time.monotonic() < deadline:
+            try:
+                os.killpg(p.pid, 0)
+                time.sleep(0.05)
+            except ProcessLookupError:
+                left = False
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "dualrate montecarlo: interrupted", err
+    assert "Traceback" not in err, err
+    assert not left

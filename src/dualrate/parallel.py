@@ -6,14 +6,9 @@ tasks, whatever the number of workers and whichever finishes first. So a result 
 depends on how many workers ran it, only on how the work was cut into tasks, which is
 the caller's business.
 
-Local workers are forked by a ``forkserver`` (``spawn`` where there is none), never by
-this process: it may run threads (a progress bar's, BLAS's), and a child forked from it
-would inherit their locks in whatever state they were. The fork server is a
-single-threaded process started with one native thread per library (BLAS, OpenMP: the
-environment variables below), and it imports the engine once (``preload``), so that a
-worker starts in milliseconds with the engine imported. Each worker also limits the
-thread pools with threadpoolctl, so that ``W`` workers use ``W`` cores and not ``W`` times
-the BLAS threads. One worker, or one task, runs in this process under the same limit.
+Local workers are forked by a ``forkserver``, never by this process, with the engine
+imported and one thread per native library (:mod:`dualrate.workerprocs`: how, and why).
+One worker, or one task, runs in this process under the same limit of threads.
 
 The local pool outlives a call: the next :func:`run_tasks` reuses its workers, and
 :func:`start_workers` starts them ahead, on a thread of this process, while this process
@@ -30,7 +25,6 @@ from __future__ import annotations
 
 import atexit
 import itertools
-import multiprocessing
 import os
 import pickle
 import threading
@@ -38,23 +32,23 @@ import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import TYPE_CHECKING, Any, Generic, TypeVar
 
+from dualrate import workerprocs
+
 if TYPE_CHECKING:
     from concurrent.futures import Future, ProcessPoolExecutor
 
 R = TypeVar("R")
 
-_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-"""Read by the native libraries when they load: one thread for those loaded later."""
-
 _POOL: ProcessPoolExecutor | None = None
 _POOL_SIZE = 0
-_SERVER_STARTED = False
 _CALLS = itertools.count()
 _WORKER_CPU = 0.0
-_STARTING: threading.Thread | None = None
-"""The thread of :func:`start_workers` still starting the workers, if any."""
+_STARTING: threading.Event | None = None
+"""Set when the thread of :func:`start_workers` has started the workers (``None``: none)."""
 _START_ERROR: list[BaseException] = []
 """What that thread raised, raised again by the next call that waits for it."""
+_PRELOADS: list[Future[None]] = []
+"""The futures :func:`start_workers` submitted to start the workers (one each)."""
 _POOL_LOCK = threading.RLock()
 """Held while the pool is made or replaced, and while the call counters change."""
 _ACTIVE = 0
@@ -63,8 +57,6 @@ _THREAD = threading.local()
 """``background``: on a thread of :func:`in_background`, its :class:`Background`."""
 
 # In a worker:
-_LIMITS: Any = None
-"""The worker's threadpoolctl limiter, kept alive for the worker's lifetime."""
 _INITIALISED: Any = None
 """The call whose initializer this worker ran last."""
 
@@ -95,6 +87,8 @@ def start_workers(workers: int, preload: Sequence[str] = ()) -> None:
     if pool is old:  # running already
         return
 
+    started = threading.Event()
+
     def fork() -> None:
         try:
             # Every worker now: a submit forks one only when no worker is idle, and the
@@ -103,20 +97,23 @@ def start_workers(workers: int, preload: Sequence[str] = ()) -> None:
             launch = getattr(pool, "_launch_processes", None)
             if launch is not None:
                 launch()
-            for _ in range(workers):
-                pool.submit(_preload, tuple(preload))
+            _PRELOADS[:] = [pool.submit(_preload, tuple(preload)) for _ in range(workers)]
         except BaseException as exc:  # raised again by _join_start, on the caller's thread
             _START_ERROR.append(exc)
+        finally:
+            started.set()
 
-    _STARTING = threading.Thread(target=fork, name="dualrate-start-workers", daemon=True)
-    _STARTING.start()
+    threading.Thread(target=fork, name="dualrate-start-workers", daemon=True).start()
+    _STARTING = started
 
 
 def _join_start() -> None:
-    """Wait for the workers :func:`start_workers` is forking."""
+    """Wait for the workers :func:`start_workers` is forking (on an event, not with
+    ``Thread.join``: in Python 3.11 a join interrupted by Ctrl-C marks the thread ended
+    while it still runs, and the next join returns at once)."""
     global _STARTING
     if _STARTING is not None:
-        _STARTING.join()
+        _STARTING.wait()
         _STARTING = None
     if _START_ERROR:
         raise _START_ERROR.pop()
@@ -127,14 +124,6 @@ def _preload(modules: tuple[str, ...]) -> None:
 
     for name in modules:
         importlib.import_module(name)
-
-
-def _worker_init() -> None:
-    global _LIMITS
-    from threadpoolctl import threadpool_limits
-
-    os.environ.update(dict.fromkeys(_THREAD_VARIABLES, "1"))
-    _LIMITS = threadpool_limits(limits=1)  # for the libraries already loaded
 
 
 def _task(
@@ -169,35 +158,27 @@ def _pool(workers: int, preload: tuple[str, ...] = ()) -> ProcessPoolExecutor:
         if _POOL is None:
             from concurrent.futures import ProcessPoolExecutor
 
-            context = _context(preload)
-            _POOL = ProcessPoolExecutor(workers, mp_context=context, initializer=_worker_init)
+            workerprocs.before_executor_exit(_finish_start)
+            context = workerprocs.context(preload)
+            _POOL = ProcessPoolExecutor(
+                workers, mp_context=context, initializer=workerprocs.worker_init
+            )
             _POOL_SIZE = workers
         return _POOL
 
 
-def _context(preload: tuple[str, ...]) -> multiprocessing.context.BaseContext:
-    """The forkserver context, its server started (once) single-threaded with ``preload``."""
-    global _SERVER_STARTED
-    if "forkserver" not in multiprocessing.get_all_start_methods():
-        return multiprocessing.get_context("spawn")
-    context = multiprocessing.get_context("forkserver")
-    if not _SERVER_STARTED:
-        from multiprocessing import forkserver
+def _finish_start() -> None:
+    """At exit: let the workers being forked start (their preload futures done), quietly."""
+    _START_ERROR.clear()  # a failure to start, as the process ends: nothing to tell
+    try:
+        _join_start()
+        if _PRELOADS:
+            from concurrent.futures import wait
 
-        # As the default, "__main__" too: a task function may live in the main script.
-        context.set_forkserver_preload(["__main__", "dualrate.parallel", *preload])
-        saved = {k: os.environ.get(k) for k in _THREAD_VARIABLES}
-        os.environ.update(dict.fromkeys(_THREAD_VARIABLES, "1"))  # the server inherits them
-        try:
-            forkserver.ensure_running()
-        finally:
-            for k, v in saved.items():
-                if v is None:
-                    del os.environ[k]
-                else:
-                    os.environ[k] = v
-        _SERVER_STARTED = True
-    return context
+            wait(_PRELOADS, timeout=30.0)
+    except BaseException:  # noqa: BLE001 - ending anyway
+        pass
+    _PRELOADS.clear()
 
 
 @atexit.register
