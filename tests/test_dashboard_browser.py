@@ -256,7 +256,10 @@ def test_a_two_axis_experiment_serves_each_axis_on_its_port_labelled(tmp_path: P
         (a, s, f"experiment: {s}, axis {a}") for a in urls for s in ("nominal", "dd-np", "di-p")
     }
     assert seen == want
-    assert f"axis x on {urls['x']}, axis y on {urls['y']}" in err
+    assert (
+        f"axis x on {urls['x']}, axis y on {urls['y']}, both on {urls['x']}axes?peer={urls['y']}"
+        in err
+    )
 
 
 if __name__ == "__main__":  # the docs' picture: python tests/test_dashboard_browser.py OUT.png

@@ -120,6 +120,17 @@ def test_page_and_plotly_are_served_from_the_package(server: tuple[DashboardServ
     assert code == 200 and len(js) == plotly_js().stat().st_size
     code, app = get(f"{base}/app.js")
     assert code == 200 and b"/state" in app
+    code, page = get(f"{base}/axes")
+    assert code == 200 and b'src="plotly.min.js"' in page and b'src="axes.js"' in page
+    code, app = get(f"{base}/axes.js")
+    assert code == 200 and b"peer" in app
+
+
+def test_api_state_may_be_read_from_another_origin(server: tuple[DashboardServer, str]) -> None:
+    """The two-axis page of one axis's server reads the other's ``/api/state``."""
+    _, base = server
+    with urllib.request.urlopen(f"{base}/api/state", timeout=30) as resp:
+        assert resp.headers["Access-Control-Allow-Origin"] == "*"
 
 
 def test_clients_that_stall_or_vanish_change_nothing(server: tuple[DashboardServer, str]) -> None:
@@ -183,6 +194,7 @@ def test_two_axes_check_the_port_of_each_axis(capsys: pytest.CaptureFixture[str]
         pytest.skip(f"port {free + 1} was taken meanwhile")
     err = capsys.readouterr().err
     assert f"axis x on http://127.0.0.1:{free}/, axis y on http://127.0.0.1:{free + 1}/" in err
+    assert f"both on http://127.0.0.1:{free}/axes?peer=http://127.0.0.1:{free + 1}/" in err
 
 
 def test_finished_run_answers_the_long_poll_at_once(server: tuple[DashboardServer, str]) -> None:

@@ -5,7 +5,11 @@
 - ``/``: the page (``static/index.html`` and ``static/app.js``, package data);
 - ``/plotly.min.js``: plotly.js from the installed ``plotly`` package's files, so the page
   needs no internet;
-- ``/api/state``: :meth:`~dualrate.runtime.dashboard.state.DashboardState.snapshot` as JSON.
+- ``/axes?peer=URL``: the page of two axes (``static/axes.html``, ``static/axes.js``), this
+  server's and the one at ``URL`` (the other axis's local): each axis against time and the
+  path in the plane, Figure 12 as it runs;
+- ``/api/state``: :meth:`~dualrate.runtime.dashboard.state.DashboardState.snapshot` as JSON
+  (readable from any origin: the two-axis page of the other axis's server reads it).
   Query: ``since`` (first period, default 0), ``limit`` (periods at most, default all) and
   ``wait`` (seconds, at most 10: answer when a period after ``since`` has closed, or the run
   has ended, or that time has passed; the page long-polls so).
@@ -235,6 +239,8 @@ class DashboardServer:
         app = web.Application()
         app.router.add_get("/", self._file(STATIC / "index.html", "text/html"))
         app.router.add_get("/app.js", self._file(STATIC / "app.js", "text/javascript"))
+        app.router.add_get("/axes", self._file(STATIC / "axes.html", "text/html"))
+        app.router.add_get("/axes.js", self._file(STATIC / "axes.js", "text/javascript"))
         app.router.add_get("/plotly.min.js", self._file(self._js, "text/javascript", 3600))
         app.router.add_get("/api/state", self._api_state)
         app.router.add_get("/favicon.ico", self._no_content)
@@ -272,5 +278,6 @@ class DashboardServer:
         return web.Response(
             text=json.dumps(body, separators=(",", ":")),
             content_type="application/json",
-            headers={"Cache-Control": "no-store"},
+            # read by the two-axis page of the other axis's server too (another port)
+            headers={"Cache-Control": "no-store", "Access-Control-Allow-Origin": "*"},
         )
