@@ -80,7 +80,10 @@ def test_bad_grid_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) ->
     assert "zz" in capsys.readouterr().err
 
 
-def test_unreachable_dask_scheduler_exits_2(tmp_path: Path) -> None:
+def test_unreachable_dask_scheduler_exits_2(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     pytest.importorskip("distributed")
+    monkeypatch.setattr("dualrate.dask_tasks.CONNECT_TIMEOUT", "1s")  # 10 s by default
     argv = ["sweep", "--grid", "M=1", "--runs", "2", "--duration", "1"]
     assert main([*argv, "--dask", "tcp://127.0.0.1:9", "--out", str(tmp_path)]) == 2

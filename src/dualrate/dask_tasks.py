@@ -10,6 +10,9 @@ from typing import Any
 
 from dualrate.errors import InputError
 
+CONNECT_TIMEOUT = "10s"
+"""How long a scheduler at an address is tried before it is an input error."""
+
 
 def on_dask(
     task: Callable[..., Any], wrapped: list[tuple[Any, ...]], address: str, workers: int
@@ -36,7 +39,7 @@ def on_dask(
         client = Client(cluster)
     else:
         try:
-            client = Client(address, timeout="10s")
+            client = Client(address, timeout=CONNECT_TIMEOUT)
         except (OSError, TimeoutError, ValueError) as exc:
             raise InputError("--dask", "address", f"cannot reach {address!r}: {exc}") from None
     try:
