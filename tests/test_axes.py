@@ -230,11 +230,8 @@ def test_the_locals_of_two_axes_get_their_instant_once_both_are_ready(tmp_path: 
         p.stdout.close()
 
 
-def test_a_local_waiting_for_its_instant_ends_when_the_experiment_stops(tmp_path: Path) -> None:
-    """``Children.stop_all`` closes the stdin of a local still waiting for its instant
-    (``--start-at -``): it reads the end, says so in one line and exits 2, instead of taking
-    the SIGTERM (which it handles as a running local does, a flag) and the SIGKILL 5 s
-    later."""
+def _waiting_local(tmp_path: Path) -> tuple[Children, subprocess.Popen[str]]:
+    """A local of ``--start-at -`` that has said it is ready and waits for its instant."""
     children = Children()
     files = ["--log", str(tmp_path / "l.csv"), "--stats", str(tmp_path / "l.json")]
     args = ["local", "--scenario", "lissajous", "--axis", "x", "--remote", "127.0.0.1:9",
@@ -242,8 +239,18 @@ def test_a_local_waiting_for_its_instant_ends_when_the_experiment_stops(tmp_path
     p = children.start("local x", args, tmp_path / "local.err", stdin=True)
     try:
         _read_line("local x", p, tmp_path / "local.err", "dualrate local: ready", 120.0)
-    finally:
+    except BaseException:
         children.stop_all()
+        raise
+    return children, p
+
+
+def test_a_local_waiting_for_its_instant_ends_when_the_experiment_stops(tmp_path: Path) -> None:
+    """``Children.stop_all`` closes the stdin of a local still waiting for its instant
+    (``--start-at -``): it reads the end, says so in one line and exits 2, before the
+    SIGTERM that follows the grace (and the SIGKILL 5 s after that)."""
+    children, p = _waiting_local(tmp_path)
+    children.stop_all()
     # What holds under any load: it was not SIGKILLed. Given the grace to exit on its own it
     # exits 2 with one line; a SIGTERM sent after the grace may find it exiting, or still
     # waiting (it then ends as an interrupted local does, 0).
@@ -257,13 +264,8 @@ def test_a_local_waiting_for_its_instant_ends_on_sigterm(tmp_path: Path) -> None
     """SIGTERM while ``--start-at -`` waits for its line (stdin left open) ends the local
     as an interrupted run: exit 0, its stats complete with the reason, no period run. A
     blocking ``readline`` is resumed after the handler and would wait for ever."""
-    children = Children()
-    files = ["--log", str(tmp_path / "l.csv"), "--stats", str(tmp_path / "l.json")]
-    args = ["local", "--scenario", "lissajous", "--axis", "x", "--remote", "127.0.0.1:9",
-            "--insecure", "--duration", "1", "--start-at", "-", *files]  # fmt: skip
-    p = children.start("local x", args, tmp_path / "local.err", stdin=True)
+    children, p = _waiting_local(tmp_path)
     try:
-        _read_line("local x", p, tmp_path / "local.err", "dualrate local: ready", 120.0)
         p.send_signal(signal.SIGTERM)
         code = p.wait(60)  # stdin still open: only the signal can end it
     finally:

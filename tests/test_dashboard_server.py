@@ -124,6 +124,10 @@ def test_page_and_plotly_are_served_from_the_package(server: tuple[DashboardServ
     assert code == 200 and b'src="plotly.min.js"' in page and b'src="axes.js"' in page
     code, app = get(f"{base}/axes.js")
     assert code == 200 and b"peer" in app
+    code, css = get(f"{base}/dashboard.css")  # what the two pages share
+    assert code == 200 and b"header" in css
+    for path in ("/", "/axes"):
+        assert b'href="dashboard.css"' in get(f"{base}{path}")[1]
 
 
 def test_api_state_may_be_read_from_another_origin(server: tuple[DashboardServer, str]) -> None:

@@ -241,6 +241,7 @@ class DashboardServer:
         app.router.add_get("/app.js", self._file(STATIC / "app.js", "text/javascript"))
         app.router.add_get("/axes", self._file(STATIC / "axes.html", "text/html"))
         app.router.add_get("/axes.js", self._file(STATIC / "axes.js", "text/javascript"))
+        app.router.add_get("/dashboard.css", self._file(STATIC / "dashboard.css", "text/css"))
         app.router.add_get("/plotly.min.js", self._file(self._js, "text/javascript", 3600))
         app.router.add_get("/api/state", self._api_state)
         app.router.add_get("/favicon.ico", self._no_content)
