@@ -97,6 +97,8 @@ def worker_init() -> None:
 
     os.environ.update(dict.fromkeys(THREAD_VARIABLES, "1"))
     _LIMITS = threadpool_limits(limits=1)  # for the libraries already loaded
+    if not hasattr(signal, "pthread_sigmask"):  # no signal masks (Windows): nothing blocked
+        return
     if signal.SIGINT in signal.sigpending():
         signal.sigtimedwait({signal.SIGINT}, 0)
     signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
