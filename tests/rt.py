@@ -139,6 +139,21 @@ def local_args(
     ]
 
 
+def children_of(pid: int) -> list[int]:
+    """The processes whose parent is ``pid`` (``/proc``; a process that ends meanwhile is
+    left out)."""
+    kids = []
+    for d in Path("/proc").iterdir():
+        if d.name.isdigit():
+            try:
+                stat = (d / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                kids.append(int(d.name))
+    return kids
+
+
 def wait_for(cond: Callable[[], object], timeout: float = 60.0) -> None:
     """Until ``cond()`` is true; fails after ``timeout`` s (a bound for a loaded machine)."""
     end = time.monotonic() + timeout

@@ -11,12 +11,12 @@ Skipped, saying why, without chromium, chromedriver or selenium.
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Iterator
 from typing import Any
 
 import pytest
 
+import rt
 from dualrate.runtime.dashboard.state import Update
 from test_dashboard_browser import CHROMEDRIVER, CHROMIUM, start_browser
 
@@ -57,14 +57,6 @@ def driver(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Any]:
         d.quit()
 
 
-def wait_for(cond: Any, timeout: float = 60.0) -> None:
-    end = time.monotonic() + timeout
-    while not cond():
-        if time.monotonic() > end:
-            raise AssertionError("the page did not get there in time")
-        time.sleep(0.05)
-
-
 @pytest.mark.parametrize("page_on", ["x", "y"])
 def test_the_two_axis_page_draws_the_path_of_the_periods_both_closed(
     driver: Any, page_on: str
@@ -77,7 +69,7 @@ def test_the_two_axis_page_draws_the_path_of_the_periods_both_closed(
         hy, py = y.start("127.0.0.1", 0)
         own, peer = ((hx, px), (hy, py)) if page_on == "x" else ((hy, py), (hx, px))
         driver.get(f"http://{own[0]}:{own[1]}/axes?peer=http://{peer[0]}:{peer[1]}/")
-        wait_for(lambda: driver.find_element("id", "paired").text == "25")
+        rt.wait_for(lambda: driver.find_element("id", "paired").text == "25")
         data = driver.execute_script(
             "const d = (id) => document.getElementById(id).data;"
             "return {xy: d('plot-xy'), x: d('plot-x'), y: d('plot-y')};"

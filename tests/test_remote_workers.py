@@ -30,23 +30,10 @@ def _alive(pid: int) -> bool:
     return stat.rsplit(")", 1)[1].split()[0] != "Z"
 
 
-def _children_of(pid: int) -> list[int]:
-    kids = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                stat = (d / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                kids.append(int(d.name))
-    return kids
-
-
 def _workers(pid: int, n: int) -> list[int]:
     end = time.monotonic() + 30
     while time.monotonic() < end:
-        kids = _children_of(pid)
+        kids = rt.children_of(pid)
         if len(kids) >= n:
             return kids
         time.sleep(0.05)

@@ -226,19 +226,6 @@ def test_absent_remote_runs_on_fallback_and_exits_2(tmp_path: Path) -> None:
     assert st["sources"] == {"predicted": 3, "fallback": 7}
 
 
-def _children_of(pid: int) -> list[int]:
-    out = []
-    for d in Path("/proc").iterdir():
-        if d.name.isdigit():
-            try:
-                stat = (d / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                out.append(int(d.name))
-    return out
-
-
 def _alive(pid: int) -> bool:
     try:
         stat = Path(f"/proc/{pid}/stat").read_text()
@@ -265,7 +252,7 @@ def test_experiment_ctrl_c_leaves_no_orphans(tmp_path: Path) -> None:
     seen: set[int] = set()
     end = time.monotonic() + 60
     while time.monotonic() < end and len(seen) < 3:
-        seen.update(_children_of(p.pid))
+        seen.update(rt.children_of(p.pid))
         time.sleep(0.1)
     assert len(seen) >= 3, "remote, relay and local should all have started"
     p.send_signal(signal.SIGINT)

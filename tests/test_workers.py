@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 from threadpoolctl import threadpool_info
 
+import rt
 from dualrate.cli import main
 from dualrate.parallel import run_tasks
 
@@ -193,14 +194,6 @@ def test_an_interrupted_wait_leaves_the_pool_to_the_next_call() -> None:
     assert run_tasks(operator.neg, [(1,), (2,)], workers=2) == [-1, -2]
 
 
-def _children(pid: int) -> list[int]:
-    try:
-        tasks = Path(f"/proc/{pid}/task").iterdir()
-        return [int(c) for t in tasks for c in (t / "children").read_text().split()]
-    except (FileNotFoundError, ProcessLookupError):
-        return []
-
-
 def _maps(pid: int) -> bytes:
     try:
         return Path(f"/proc/{pid}/maps").read_bytes()
@@ -227,12 +220,12 @@ def test_ctrl_c_while_the_workers_start_is_one_line(tmp_path: Path, after: str) 
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and p.poll() is None:
-            kids = _children(p.pid)
+            kids = rt.children_of(p.pid)
             server = [c for c in kids if b"forkserver" in Path(f"/proc/{c}/cmdline").read_bytes()]
             # The server is importing once it has numpy (the engine takes longer after it).
             if after == "server" and server and b"numpy" in _maps(server[0]):
                 break
-            if after == "workers" and server and len(_children(server[0])) >= 2:
+            if after == "workers" and server and len(rt.children_of(server[0])) >= 2:
                 break
             time.sleep(0.002)
         os.killpg(p.pid, signal.SIGINT)
@@ -249,6 +242,9 @@ def test_ctrl_c_while_the_workers_start_is_one_line(tmp_path: Path, after: str) 
         with contextlib.suppress(ProcessLookupError):
             os.killpg(p.pid, signal.SIGKILL)
     assert p.returncode == 130, err
-    assert err.strip().splitlines()[-1] == "dualrate montecarlo: interrupted", err
+    # Its own lines only (the ETA, which a worker may print after the Ctrl-C, and the stop):
+    lines = err.strip().splitlines()
+    assert lines.count("dualrate montecarlo: interrupted") == 1, err
+    assert all(ln.startswith("dualrate montecarlo: ") for ln in lines), err
     assert "Traceback" not in err, err
     assert not left

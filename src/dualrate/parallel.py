@@ -24,6 +24,7 @@ Examples
 from __future__ import annotations
 
 import atexit
+import contextlib
 import itertools
 import os
 import pickle
@@ -168,16 +169,14 @@ def _pool(workers: int, preload: tuple[str, ...] = ()) -> ProcessPoolExecutor:
 
 
 def _finish_start() -> None:
-    """At exit: let the workers being forked start (their preload futures done), quietly."""
-    _START_ERROR.clear()  # a failure to start, as the process ends: nothing to tell
-    try:
-        _join_start()
-        if _PRELOADS:
-            from concurrent.futures import wait
+    """At exit: let the workers being forked start (their preload futures done), quietly:
+    a failure to start, as the process ends, is nothing to tell."""
+    from concurrent.futures import wait
 
-            wait(_PRELOADS, timeout=30.0)
-    except BaseException:  # noqa: BLE001 - ending anyway
-        pass
+    _START_ERROR.clear()
+    with contextlib.suppress(BaseException):
+        _join_start()
+        wait(_PRELOADS, timeout=30.0)
     _PRELOADS.clear()
 
 

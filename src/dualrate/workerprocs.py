@@ -35,7 +35,7 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 """Read by the native libraries when they load: one thread for those loaded later."""
 
 _SERVER_STARTED = False
-_HOOKED: set[int] = set()  # id of the functions registered by before_executor_exit
+_HOOKED: set[Callable[[], None]] = set()  # the functions before_executor_exit registered
 _LIMITS: Any = None
 """In a worker: its threadpoolctl limiter, kept alive for the worker's lifetime."""
 
@@ -110,10 +110,10 @@ def before_executor_exit(fn: Callable[[], None]) -> None:
     those hooks run last registered first). Without the hook (a Python that has none), only
     ``atexit`` is left, and the function is not registered."""
     register = getattr(threading, "_register_atexit", None)
-    if id(fn) in _HOOKED or register is None:
+    if fn in _HOOKED or register is None:
         return
     try:
         register(fn)
     except RuntimeError:  # the interpreter is shutting down already
         return
-    _HOOKED.add(id(fn))
+    _HOOKED.add(fn)

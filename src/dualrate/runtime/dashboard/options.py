@@ -156,14 +156,13 @@ def experiment_dashboard(text: str | None, axes: Sequence[str] = ()) -> str | No
                 s.bind((host, p))
             except OSError as exc:
                 raise _bind_error((host, p), exc) from None
-    where = (
-        ", ".join(f"axis {a} on http://{host}:{p}/" for a, p in zip(axes, ports, strict=True))
-        + f", both on http://{host}:{ports[0]}/axes?peer=http://{host}:{ports[-1]}/"
-        if len(axes) > 1
-        else f"axis {axes[0]} on http://{host}:{port}/"
-        if axes
-        else f"on http://{host}:{port}/"
-    )
+    if axes:
+        pairs = zip(axes, ports, strict=True)
+        where = ", ".join(f"axis {a} on http://{host}:{p}/" for a, p in pairs)
+        if len(axes) > 1:
+            where += f", both on http://{host}:{ports[0]}/axes?peer=http://{host}:{ports[-1]}/"
+    else:
+        where = f"on http://{host}:{port}/"
     print(f"dualrate experiment: dashboard {where} (each run in turn)", file=sys.stderr, flush=True)
     return f"{host}:{port}"
 

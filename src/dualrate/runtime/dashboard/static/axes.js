@@ -27,7 +27,7 @@ function sources() {
 }
 
 function emptyAxis() {
-  return { k: [], t: [], r: [], y: [], state: null, session: null };
+  return { k: [], t: [], r: [], y: [], state: null };
 }
 
 function append(ax, state) {
