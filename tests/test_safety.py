@@ -76,7 +76,8 @@ def test_masquerade_without_the_key_is_refused() -> None:
         (P.encode(ctrl(0), None), "insecure"),  # an unauthenticated packet inserted
         (P.encode(ctrl(0), KEY)[:40] + P.encode(ctrl(1), KEY)[40:], "tag"),  # spliced
     ],
-)
+    ids=["empty", "random", "unauthenticated", "spliced"],  # random bytes: the same ids in
+)  # every pytest-xdist worker
 def test_insertion_is_refused(data: bytes, reason: str) -> None:
     g = channel()
     assert refused(g, data) == reason
