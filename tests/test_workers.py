@@ -194,6 +194,35 @@ def test_an_interrupted_wait_leaves_the_pool_to_the_next_call() -> None:
     assert run_tasks(operator.neg, [(1,), (2,)], workers=2) == [-1, -2]
 
 
+def test_a_call_given_up_on_runs_none_of_its_queued_tasks(tmp_path: Path) -> None:
+    """The pool hands its workers one task more than it has workers: cancelling the call's
+    futures cannot stop that one, so it would run to its end (a Ctrl-C'd ``montecarlo`` then
+    waited for a whole chunk). Given up on, it returns at once: only the running tasks ever
+    start, the queued one does not."""
+    import subprocess
+    from concurrent.futures import CancelledError
+
+    from dualrate import parallel
+
+    release = tmp_path / "release"
+    script = f"mktemp -p {tmp_path} started.XXXX; until [ -e {release} ]; do sleep 0.01; done"
+    started = lambda: len(list(tmp_path.glob("started.*")))  # noqa: E731
+    parallel.start_workers(2)
+    n = parallel._POOL_SIZE  # 2, or more if an earlier test started more
+    tasks = [(["sh", "-c", script],)] * (n + 6)
+    bg = parallel.in_background(run_tasks, subprocess.run, tasks, workers=n)
+    rt.wait_for(lambda: started() == n, 60)  # every worker busy, one more task queued
+    bg.cancel()
+    release.touch()
+    with pytest.raises((CancelledError, RuntimeError)):
+        bg.wait()
+    pool = parallel._POOL
+    assert pool is not None
+    rt.wait_for(lambda: not pool._pending_work_items, 60)  # every handed task came back
+    assert started() == n
+    assert run_tasks(operator.neg, [(1,), (2,)], workers=2) == [-1, -2]  # the pool goes on
+
+
 def _maps(pid: int) -> bytes:
     try:
         return Path(f"/proc/{pid}/maps").read_bytes()

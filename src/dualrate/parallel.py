@@ -57,6 +57,11 @@ _ACTIVE = 0
 _THREAD = threading.local()
 """``background``: on a thread of :func:`in_background`, its :class:`Background`."""
 
+_ABANDONED: Any = None
+"""The calls given up on (a ring of call numbers, shared with the pool's workers): a task of
+one that a worker takes, queued before its call stopped, returns at once."""
+_RING = 64
+
 # In a worker:
 _INITIALISED: Any = None
 """The call whose initializer this worker ran last."""
@@ -137,6 +142,8 @@ def _task(
     """One task in a worker: the call's initializer first if this worker has not run it
     (``initargs``: its arguments, pickled)."""
     global _INITIALISED
+    if _ABANDONED is not None and _ABANDONED[call[1] % _RING] == call[1]:
+        raise RuntimeError("workers: the call was given up on")
     c0 = time.process_time()
     if initializer is not None and _INITIALISED != call:
         initializer(*pickle.loads(initargs))
@@ -150,7 +157,7 @@ def _pool(workers: int, preload: tuple[str, ...] = ()) -> ProcessPoolExecutor:
     depend on it), else a new one of ``workers``. The running pool is replaced only while
     no call of :func:`run_tasks` on it is under way (one may run on another thread,
     :func:`in_background`)."""
-    global _POOL, _POOL_SIZE
+    global _POOL, _POOL_SIZE, _ABANDONED
     with _POOL_LOCK:
         if _POOL is not None and _POOL_SIZE < workers:
             if _ACTIVE:
@@ -161,11 +168,31 @@ def _pool(workers: int, preload: tuple[str, ...] = ()) -> ProcessPoolExecutor:
 
             workerprocs.before_executor_exit(_finish_start)
             context = workerprocs.context(preload)
+            # Now that multiprocessing.util is imported: _shutdown before its exit hook,
+            # which joins every worker left (hooks run last registered first).
+            atexit.unregister(_shutdown)
+            atexit.register(_shutdown)
+            _ABANDONED = context.RawArray("q", [-1] * _RING)
             _POOL = ProcessPoolExecutor(
-                workers, mp_context=context, initializer=workerprocs.worker_init
+                workers, mp_context=context, initializer=_worker_init, initargs=(_ABANDONED,)
             )
             _POOL_SIZE = workers
         return _POOL
+
+
+def _worker_init(abandoned: Any) -> None:
+    global _ABANDONED
+    _ABANDONED = abandoned
+    workerprocs.worker_init()
+
+
+def _abandon(futures: dict[Future[Any], int], call: int) -> None:
+    """Give up on ``call``: cancel its tasks not handed to a worker yet, and mark it, so that
+    those handed already (the pool queues one more than it has workers) are not run."""
+    if _ABANDONED is not None and not all(fut.done() for fut in futures):
+        _ABANDONED[call % _RING] = call
+    for fut in futures:
+        fut.cancel()
 
 
 def _finish_start() -> None:
@@ -182,11 +209,19 @@ def _finish_start() -> None:
 
 @atexit.register
 def _shutdown() -> None:
+    """Stop the pool, and any of its workers its own thread left running: a Ctrl-C just
+    after they were forked left one at times (1 run in 20-35, loaded), which
+    multiprocessing's exit hook then joined for ever."""
     global _POOL
     _join_start()
     if _POOL is not None:
+        workers = list((_POOL._processes or {}).values())
         _POOL.shutdown(wait=True, cancel_futures=True)
         _POOL = None
+        for p in workers:
+            if p.is_alive():
+                p.terminate()
+                p.join(5.0)
 
 
 def run_tasks(
@@ -242,7 +277,7 @@ def run_tasks(
     packed = pickle.dumps(initargs, protocol=pickle.HIGHEST_PROTOCOL)
     wrapped = [(call, initializer, packed, fn, task) for task in tasks]
     if dask is None:
-        finished = _on_processes(wrapped, workers)
+        finished = _on_processes(wrapped, workers, call[1])
     else:
         from dualrate.dask_tasks import on_dask
 
@@ -264,7 +299,7 @@ class Background(Generic[R]):
         self._box: list[R] = []
         self._err: list[BaseException] = []
         self.cancelled = False  # its thread gets no pool again
-        self.calls: list[dict[Any, int]] = []  # the futures of its run_tasks calls
+        self.calls: list[tuple[dict[Any, int], int]] = []  # its calls' futures and numbers
         # An Event, not Thread.join: an interrupted join marks the thread stopped while it
         # runs (Python 3.11), and a second join returns at once.
         self._done = threading.Event()
@@ -292,14 +327,13 @@ class Background(Generic[R]):
         return self._box[0]
 
     def cancel(self) -> None:
-        """Cancel its tasks not started yet, or the exit would wait for every one of them
-        (the running ones finish; the pool stays for other calls); its call then raises, and
-        the thread gets no pool again."""
+        """Give up on its tasks not started yet, or the exit would wait for every one of
+        them (the running ones finish; the pool stays for other calls); its call then
+        raises, and the thread gets no pool again."""
         with _POOL_LOCK:
             self.cancelled = True
-            for futures in self.calls:
-                for fut in futures:
-                    fut.cancel()
+            for futures, call in self.calls:
+                _abandon(futures, call)
 
 
 def in_background(fn: Callable[..., R], *args: Any, **kwargs: Any) -> Background[R]:
@@ -331,7 +365,7 @@ def _here(
 
 
 def _on_processes(
-    wrapped: list[tuple[Any, ...]], workers: int
+    wrapped: list[tuple[Any, ...]], workers: int, call: int
 ) -> Iterator[tuple[int, tuple[Any, float]]]:
     from concurrent.futures import as_completed
     from concurrent.futures.process import BrokenProcessPool
@@ -350,7 +384,7 @@ def _on_processes(
             _ACTIVE, active = _ACTIVE + 1, True
             futures = {pool.submit(_task, *w): i for i, w in enumerate(wrapped)}
             if background is not None:
-                background.calls.append(futures)
+                background.calls.append((futures, call))
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
     except BrokenProcessPool:
@@ -360,5 +394,4 @@ def _on_processes(
         if active:
             with _POOL_LOCK:
                 _ACTIVE -= 1
-        for fut in futures:
-            fut.cancel()  # after an error: the tasks not started yet
+        _abandon(futures, call)  # after an error: the tasks not run yet
