@@ -25,7 +25,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from dualrate.config import ControllerConfig
-from dualrate.controllers.pd import PDKind
+from dualrate.controllers.pd import PD, PDKind
 from dualrate.plant import FloatArray, Plant
 
 
@@ -101,18 +101,34 @@ class Predictor:
         self._alpha = config.pi.alpha
         self._affine = affine_of(len(self._fb))
         self._dot = dot_of(len(self._fC))
+        self._dd_plans = {first: self._dd_plan(first) for first in (True, False)}
+
+    def _dd_plan(self, first: bool) -> tuple[PD, tuple[Rows, Vector] | None, DDSlots]:
+        """What :meth:`_period_dd` walks, the same for every period: the PD, the held
+        action's segment ``[0, tau)`` (``None`` if empty), and each slot ``j`` that acts,
+        from ``max(jL, tau)`` to ``(j+1)L``, with its segment's matrices."""
+        L, LN = self._L, self._LN
+        pd, n_hold = (self._pd_mode, self._n_mode) if first else (self._pd_wait, self._n_wait)
+        n = min(n_hold, LN)
+        held = (self._sA[n], self._sG[n]) if n > 0 else None
+        slots = []
+        for j in range(self._N):
+            lo, hi = max(j * L, n_hold), (j + 1) * L
+            if hi > lo:
+                slots.append((j, self._sA[hi - lo], self._sG[hi - lo]))
+        return pd, held, tuple(slots)
 
     def _period_di(
         self, x: tuple[float, ...], u_pi: float, u_pi_prev: float
     ) -> tuple[tuple[float, ...], float]:
         # Slot 0 carries the derivative kick; every later slot has the same action
         # (PD.slot), so it is formed and actuated once.
-        A, b, affine, slot = self._fA, self._fb, self._affine, self._pd.slot
+        A, b, affine, slot, actuate = self._fA, self._fb, self._affine, self._pd.slot, self._actuate
         a = slot(0, u_pi, u_pi_prev)
-        x = affine(A, x, b, float(self._actuate(a)))
+        x = affine(A, x, b, float(actuate(a)))
         if self._N > 1:
             a = slot(1, u_pi, u_pi_prev)
-            w = float(self._actuate(a))
+            w = float(actuate(a))
             for _ in range(1, self._N):
                 x = affine(A, x, b, w)
         return x, a
@@ -120,20 +136,15 @@ class Predictor:
     def _period_dd(
         self, x: tuple[float, ...], u_pi: float, u_pi_prev: float, u_held: float, first: bool
     ) -> tuple[tuple[float, ...], float]:
-        L, LN = self._L, self._LN
-        pd, n_hold = (self._pd_mode, self._n_mode) if first else (self._pd_wait, self._n_wait)
-        # [0, tau): the held action; then slot j from max(jL, n_hold) to (j+1)L.
-        affine = self._affine
-        n = min(n_hold, LN)
-        if n > 0:
-            x = affine(self._sA[n], x, self._sG[n], float(self._actuate(u_held)))
+        # [0, tau): the held action; then slot j from max(jL, tau) to (j+1)L (_dd_plan).
+        pd, held, slots = self._dd_plans[first]
+        affine, actuate = self._affine, self._actuate
+        if held is not None:
+            x = affine(held[0], x, held[1], float(actuate(u_held)))
         a = u_held
-        for j in range(self._N):
-            lo, hi = max(j * L, n_hold), (j + 1) * L
-            if hi <= lo:
-                continue
+        for j, A, G in slots:
             a = pd.slot(j, u_pi, u_pi_prev)
-            x = affine(self._sA[hi - lo], x, self._sG[hi - lo], float(self._actuate(a)))
+            x = affine(A, x, G, float(actuate(a)))
         return x, a
 
     def predict(
@@ -169,16 +180,19 @@ class Predictor:
         H = self.config.horizon
         if len(references) < H + 1:
             raise ValueError("references: need r_k .. r_{k+H}")
-        alpha = self._alpha
-        xs = tuple(float(v) for v in x)
-        out_u, out_y, out_x, out_h = [], [], [], []
+        alpha, dot, C, di = self._alpha, self._dot, self._fC, self.kind == "di"
+        xs = tuple(map(float, x))
+        out_u: list[float] = []
+        out_y: list[float] = []
+        out_x: list[tuple[float, ...]] = []
+        out_h: list[float] = []
         cur, prev, err, held = u_pi, u_pi_prev, e, u_held
         for i in range(1, H + 1):
-            if self.kind == "di":
+            if di:
                 xs, held = self._period_di(xs, cur, prev)
             else:
-                xs, held = self._period_dd(xs, cur, prev, held, first=i == 1)
-            y_next = self._dot(self._fC, xs)
+                xs, held = self._period_dd(xs, cur, prev, held, i == 1)
+            y_next = dot(C, xs)
             e_next = references[i] - y_next
             u_next = cur + e_next - alpha * err  # (3.23)
             out_u.append(u_next)
@@ -195,6 +209,7 @@ def _rows(M: FloatArray) -> tuple[tuple[float, ...], ...]:
 
 Vector = tuple[float, ...]
 Rows = tuple[tuple[float, ...], ...]
+DDSlots = tuple[tuple[int, Rows, Vector], ...]
 
 
 def _dot(a: Vector, x: Vector) -> float:

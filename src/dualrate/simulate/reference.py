@@ -84,7 +84,9 @@ def simulate(
     C = plant.discretise(tm.t).C[0]
     x = np.zeros(plant.order)
     y = np.empty(n_periods * LN)
-    u = np.empty(n_periods * LN)
+    # The action in force from each of these instants on (u, run-length: filled at the end).
+    u_from: list[int] = []
+    u_value: list[float] = []
     sources: list[str] = []
     start_at_rest(remote, act, y=float(C @ x), x=tuple(x))
     # What the actuator applied over the previous period, for the remote's estimator.
@@ -112,14 +114,18 @@ def simulate(
         for n, ev, j in schedule.with_packet(n_pkt):
             if n > pos:
                 y[base + pos : base + n], x = advance(x, float(actuate(act.value)), n - pos)
-                u[base + pos : base + n] = act.value
+                u_from.append(base + pos)
+                u_value.append(act.value)
                 pos = n
             a = on_event(ev, j, now0 + seconds(n), pkt)
             if isinstance(a, Action):
                 log.append((n, a.value))
         y[base + pos : base + LN], x = advance(x, float(actuate(act.value)), LN - pos)
-        u[base + pos : base + LN] = act.value
+        u_from.append(base + pos)
+        u_value.append(act.value)
         sources.append(act.source)
+    u_from.append(n_periods * LN)
+    u = np.repeat(np.array(u_value, dtype=float), np.diff(u_from))
 
     t, r = _time_and_reference(system.reference, n_steps, tm.t)
     return SimulationResult(
