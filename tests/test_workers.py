@@ -126,6 +126,7 @@ def test_the_pool_is_not_replaced_while_a_thread_uses_it() -> None:
     assert run_tasks(operator.neg, [(1,)] * n, workers=n) == [-1] * n  # free again: replaced
 
 
+@rt.realtime
 def test_an_interrupted_wait_exits_at_once() -> None:
     """Ctrl-C while reproduce waits for its studies: the process exits at once, the tasks
     not started cancelled (else the exit waits for every one: 40 tasks of 2 s on two
@@ -230,6 +231,7 @@ def _maps(pid: int) -> bytes:
         return b""
 
 
+@rt.realtime
 @pytest.mark.parametrize("after", ["server", "workers"])
 def test_ctrl_c_while_the_workers_start_is_one_line(tmp_path: Path, after: str) -> None:
     """A terminal's Ctrl-C (SIGINT to the whole process group) while the fork server
