@@ -172,12 +172,30 @@ def test_simulate_axis_y_tracks_reference_y(tmp_path: Path) -> None:
 def test_local_start_at_in_the_past_is_one_line_and_exit_2(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """The error comes once the plant and the socket are open: both are closed, no file is
+    written, and SIGINT and SIGTERM get back the handlers they had (run in-process)."""
     files = ["--log", str(tmp_path / "l.csv"), "--stats", str(tmp_path / "l.json")]
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    sockets = _open_sockets()
     code = main(["local", "--scenario", "lissajous", "--axis", "y", "--remote", "127.0.0.1:9",
                  "--insecure", "--duration", "1", "--start-at", "1.0", *files])  # fmt: skip
     assert code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("dualrate local: error: --start-at: start_at: the instant passed")
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
+    assert _open_sockets() == sockets
+    assert list(tmp_path.iterdir()) == []
+
+
+def _open_sockets() -> int:
+    return sum(1 for fd in Path("/proc/self/fd").iterdir() if "socket:" in _link(fd))
+
+
+def _link(fd: Path) -> str:
+    try:
+        return str(fd.readlink())
+    except OSError:
+        return ""
 
 
 @pytest.mark.parametrize(

@@ -225,56 +225,65 @@ def run(args: argparse.Namespace) -> int:
         plant.close()
         raise InputError("--plant-io", io.kind, f"no reading at start-up ({exc})") from None
     stop = StopFlag().install()
-    if key is None:
-        print("dualrate local: --insecure: packets are NOT authenticated", file=sys.stderr)
-    session = LocalSession(
-        sc.system(),
-        strategy,
-        key,
-        duration=args.duration,
-        session_id=new_session(),
-        plant_id=args.plant_id,
-        rest=(rest[0], rest[1] or None),  # no state read: the loop at rest
-        seed=sc.seed if args.seed is None else args.seed,
-        log=stderr_line,
-    )
-    dash = start_dashboard(args, session, scenario=sc.name)
-    clock = ScaledClock(args.time_scale, time.monotonic() + 0.02)
-    sched = enter_realtime(args.rt_priority)
-    if args.start_at == READY:
-        args.start_at = _instant_from_stdin(stop)
-    node = LocalNode(
-        session,
-        plant,
-        sock,
-        clock,
-        observer=None if dash is None else dash.feed,
-        start_at=args.start_at,
-    )
-    if args.start_at is not None and args.start_at <= time.monotonic():
-        late = time.monotonic() - args.start_at
-        raise InputError("--start-at", "start_at", f"the instant passed {late:.3f} s ago")
-    figures = node.figures
-    journal = LocalJournal(
-        args.log,
-        trace,
-        args.stats,
-        lambda: dict(
-            local_stats(session, figures),
-            remote=f"{addr[0]}:{addr[1]}",
-            scenario=sc.name,
-            scheduler=sched,
-            plant_io=io.kind,
-        ),
-        session.records,
-        plant.events,
-        fine=args.fine_log,
-        plant=sc.plant(),
-        reference=sc.reference,
-        timing=sc.config.timing,
-        steps=sc.config.timing.steps(args.duration),
-    )
-    node.idle = journal.idle
+    dash = None
+    try:  # an error (a bad instant) or a signal before the loop: nothing left open
+        if key is None:
+            print("dualrate local: --insecure: packets are NOT authenticated", file=sys.stderr)
+        session = LocalSession(
+            sc.system(),
+            strategy,
+            key,
+            duration=args.duration,
+            session_id=new_session(),
+            plant_id=args.plant_id,
+            rest=(rest[0], rest[1] or None),  # no state read: the loop at rest
+            seed=sc.seed if args.seed is None else args.seed,
+            log=stderr_line,
+        )
+        dash = start_dashboard(args, session, scenario=sc.name)
+        clock = ScaledClock(args.time_scale, time.monotonic() + 0.02)
+        sched = enter_realtime(args.rt_priority)
+        if args.start_at == READY:
+            args.start_at = _instant_from_stdin(stop)
+        node = LocalNode(
+            session,
+            plant,
+            sock,
+            clock,
+            observer=None if dash is None else dash.feed,
+            start_at=args.start_at,
+        )
+        if args.start_at is not None and args.start_at <= time.monotonic():
+            late = time.monotonic() - args.start_at
+            raise InputError("--start-at", "start_at", f"the instant passed {late:.3f} s ago")
+        figures = node.figures
+        journal = LocalJournal(
+            args.log,
+            trace,
+            args.stats,
+            lambda: dict(
+                local_stats(session, figures),
+                remote=f"{addr[0]}:{addr[1]}",
+                scenario=sc.name,
+                scheduler=sched,
+                plant_io=io.kind,
+            ),
+            session.records,
+            plant.events,
+            fine=args.fine_log,
+            plant=sc.plant(),
+            reference=sc.reference,
+            timing=sc.config.timing,
+            steps=sc.config.timing.steps(args.duration),
+        )
+        node.idle = journal.idle
+    except BaseException:
+        stop.restore()
+        sock.close()
+        plant.close()
+        if dash is not None:
+            dash.stop()
+        raise
     reason = "error"
     try:
         node.run(stop)
@@ -288,6 +297,7 @@ def run(args: argparse.Namespace) -> int:
         journal.close(complete=reason == "finished", reason=reason)
         if dash is not None:
             dash.stop(args.dashboard_hold, stop)
+        stop.restore()
     report = node.report()
     refusal = report.stats["refusal"]
     if refusal is not None:

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import signal
 from types import FrameType
+from typing import Any
 
 
 class StopFlag:
-    """Becomes true on SIGINT or SIGTERM once :meth:`install` ran (main thread only).
+    """Becomes true on SIGINT or SIGTERM once :meth:`install` ran (main thread only);
+    :meth:`restore` gives both signals back the handlers they had.
 
     >>> f = StopFlag()
     >>> f(), f.set(), f()
@@ -17,6 +19,7 @@ class StopFlag:
     def __init__(self) -> None:
         self.signum: int | None = None
         self._set = False
+        self._before: dict[int, Any] = {}
 
     def __call__(self) -> bool:
         return self._set
@@ -25,6 +28,13 @@ class StopFlag:
         self._set, self.signum = True, signum
 
     def install(self) -> StopFlag:
-        signal.signal(signal.SIGINT, self.set)
-        signal.signal(signal.SIGTERM, self.set)
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            self._before[signum] = signal.signal(signum, self.set)
         return self
+
+    def restore(self) -> None:
+        """Put back the handlers :meth:`install` replaced (a command run in-process, as the
+        tests and notebooks do, leaves none of its own behind); once is enough."""
+        while self._before:
+            signum, handler = self._before.popitem()
+            signal.signal(signum, handler)
