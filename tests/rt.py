@@ -44,11 +44,12 @@ def _default_sigint() -> None:
     signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
-def start(args: Sequence[str]) -> subprocess.Popen[str]:
-    """``dualrate ARGS`` as a child process with stdout and stderr piped, SIGINT at its
-    default whatever the test runner inherited."""
+def start(args: Sequence[str], stdin: bool = False) -> subprocess.Popen[str]:
+    """``dualrate ARGS`` as a child process with stdout and stderr piped (and stdin, if
+    ``stdin``), SIGINT at its default whatever the test runner inherited."""
     return subprocess.Popen(
         [*CLI, *args],
+        stdin=subprocess.PIPE if stdin else None,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
@@ -85,8 +86,8 @@ class Processes:
     def __init__(self) -> None:
         self.procs: list[subprocess.Popen[str]] = []
 
-    def start(self, args: Sequence[str]) -> subprocess.Popen[str]:
-        p = start(args)
+    def start(self, args: Sequence[str], stdin: bool = False) -> subprocess.Popen[str]:
+        p = start(args, stdin)
         self.procs.append(p)
         return p
 
@@ -103,7 +104,7 @@ class Processes:
             if p.poll() is None:
                 p.kill()
                 p.wait(5)
-            for f in (p.stdout, p.stderr):
+            for f in (p.stdin, p.stdout, p.stderr):
                 if f is not None:
                     f.close()
 

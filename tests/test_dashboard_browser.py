@@ -111,20 +111,27 @@ def follow_live_run(
             ["relay", "--listen", "127.0.0.1:0", "--to", f"{raddr[0]}:{raddr[1]}"]
             + ["--time-scale", str(rt.SCALE), "--duration", "300", "--seed", "3"]
         )
+        # The local waits for its instant (--start-at -) until the page is up: a loaded
+        # machine's browser, slow to start, would otherwise first see a finished run.
         local = procs.start(
             rt.local_args(tmp, rt.address(relay), DURATION)
             + ["--dashboard", f"127.0.0.1:{port}", "--dashboard-hold", "120"]
-            + ["--rt-priority", str(rt_priority)]
+            + ["--rt-priority", str(rt_priority), "--start-at", "-"],
+            stdin=True,
         )
+        assert local.stdout is not None and local.stdin is not None
+        assert local.stdout.readline().strip() == "dualrate local: ready"
         rt.wait_for(lambda: api_state(url) is not None)
         driver.get(url)
+        status = lambda: driver.find_element("id", "status").text  # noqa: E731
+        rt.wait_for(lambda: status() == "running", 120)  # the page has its first state
+        local.stdin.write(f"{time.monotonic() + 0.5}\n")
+        local.stdin.close()
         periods = lambda: int(driver.find_element("id", "periods").text or 0)  # noqa: E731
-        rt.wait_for(lambda: periods() > 0)
+        rt.wait_for(lambda: periods() > 0, 120)
         first, p1 = driver.get_screenshot_as_png(), periods()
         seen["running"] = driver.find_element("id", "status").text
-        # the next periods, however slowly a loaded machine draws them (or the run's end,
-        # when the page came up late: no later periods to wait for)
-        status = lambda: driver.find_element("id", "status").text  # noqa: E731
+        # the next periods, however slowly a loaded machine draws them (or the run's end)
         rt.wait_for(lambda: periods() >= p1 + 4 or status() == "finished", 120)
         second, p2 = driver.get_screenshot_as_png(), periods()
         seen["shots_differ"], seen["periods"] = first != second, (p1, p2)
