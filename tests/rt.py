@@ -38,7 +38,7 @@ SCALE = 0.25
 realtime = pytest.mark.realtime
 
 
-def _default_sigint() -> None:
+def default_sigint() -> None:
     # A shell without job control starts background jobs with SIGINT ignored, and a child
     # inherits that: the processes of a test take Ctrl-C as a terminal would send it.
     signal.signal(signal.SIGINT, signal.SIG_DFL)
@@ -53,7 +53,7 @@ def start(args: Sequence[str], stdin: bool = False) -> subprocess.Popen[str]:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
-        preexec_fn=_default_sigint,
+        preexec_fn=default_sigint,
     )
 
 

@@ -152,7 +152,7 @@ def test_an_interrupted_wait_exits_at_once() -> None:
         [sys.executable, "-c", code],
         stdout=subprocess.PIPE,
         text=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        preexec_fn=rt.default_sigint,
         start_new_session=True,  # its fork server and workers too, for the kill below
     )
     try:
@@ -246,8 +246,10 @@ def test_ctrl_c_while_the_workers_start_is_one_line(tmp_path: Path, after: str) 
 
     argv = [sys.executable, "-m", "dualrate.cli", "montecarlo", "--runs", "20000",
             "--workers", "2", "--out", str(tmp_path / "mc")]  # fmt: skip
+    # SIGINT at its default: pytest's process may have it ignored (a shell's background job,
+    # an xdist worker), and a child inherits that; montecarlo then never saw the Ctrl-C
     p = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
-                         start_new_session=True)  # fmt: skip
+                         start_new_session=True, preexec_fn=rt.default_sigint)  # fmt: skip
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and p.poll() is None:
