@@ -23,16 +23,17 @@ demo: $(STAMP_RUN)
 	$(BIN)/dualrate reproduce
 
 # The docs are built before pytest: tests/test_docs.py reads their inventory. --nbmake
-# executes the example notebooks (examples/*.ipynb) as tests. pytest-xdist runs all but the
-# real-time tests on every core (-n auto; PYTEST_WORKERS=0: in one process); the real-time
-# ones (real processes, sockets and signals on the wall clock) then run one at a time.
+# executes the example notebooks (examples/*.ipynb) as tests. pytest-xdist runs the tests on
+# every core (-n auto; PYTEST_WORKERS=0: in one process): first all but the real-time ones,
+# then those (real processes, sockets and signals on the wall clock) apart from the busy
+# ones, a file to a worker (their module fixtures run once).
 PYTEST_WORKERS ?= auto
 test: $(STAMP)
 	$(BIN)/ruff check src tests benchmarks examples
 	$(BIN)/mypy
 	$(MAKE) --no-print-directory docs
 	$(BIN)/pytest -n $(PYTEST_WORKERS) --dist worksteal --nbmake -m "not realtime" src tests examples
-	$(BIN)/pytest -m realtime tests
+	$(BIN)/pytest -n $(PYTEST_WORKERS) --dist loadfile -m realtime tests
 
 # HTML from the docstrings and docs/*.md, warnings as errors, into build/docs.
 docs: $(STAMP)
