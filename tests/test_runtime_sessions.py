@@ -8,6 +8,7 @@ A :class:`~dualrate.runtime.local_session.LocalSession` and a
 from __future__ import annotations
 
 import dataclasses
+import heapq
 from importlib import resources
 from pathlib import Path
 
@@ -163,3 +164,27 @@ def test_a_nominal_run_whose_packet_is_missing_falls_back_in_the_next_period() -
         "dualrate local: k=6 t=1.200: fallback 'hold' (no control packet or estimate: "
         "strategy nominal carries no estimates)"
     ]
+
+
+def test_a_tick_handled_after_a_later_packet_applies_at_the_packets_instant() -> None:
+    """A loaded local can take a datagram dated past the next fast tick before that tick (it
+    read the socket, then was preempted past the deadline). The tick's action then reaches
+    the plant after the packet's: the period's applied pieces say so (the tick's at the
+    packet's instant, the last action there), and never go back in time. Before, the tick's
+    piece was dated at its own instant, before the packet's, and the next period's start
+    raised ``log: instants must not decrease``: the local ended with exit 2 (seen in a
+    loaded two-axis experiment)."""
+    sc = load_scenario("experiment")  # T = 0.1 s, N = 2, t = 1 ms: ticks at n = 0 and 100
+    local, plant = local_session(sc, duration=1.0)
+    link = Link(local, remote_session(sc), plant, lr=delayed(0.02), rl=delayed(0.02))
+    link.run(until=0.23)  # period 1 began at 0.2; its control packet is due at 0.24
+    packet = heapq.heappop(link._heap)
+    assert packet.to == "local" and packet.at == pytest.approx(0.24)
+    assert local.receive_datagram(packet.data, 0.35) is not None  # past the tick at 0.3
+    link.run(until=0.41)  # the tick at 0.3, then period 2 begins
+    pieces = local._prev_pieces  # period 1's, which period 2's measurement carries
+    assert [n for n, _ in pieces] == sorted(n for n, _ in pieces)
+    assert pieces[-1][0] == 150  # the tick's action, the last at the packet's instant
+    report = link.run()
+    assert len(report.records) == local.periods
+    assert report.records[1].source == "actual"

@@ -316,7 +316,7 @@ class LocalSession:
             return None
         tm = self.config.timing
         n = tm.steps(now - self.actuator.k * tm.NT)
-        return self._count(a, now, min(max(n, self._pieces[-1][0]), tm.steps_per_period - 1))
+        return self._count(a, now, min(n, tm.steps_per_period - 1))
 
     # -- refusals ---------------------------------------------------------------------------
     def _stop(self, verdict: tuple[int, str] | None, *, authenticated: bool = False) -> None:
@@ -333,8 +333,10 @@ class LocalSession:
     def _count(self, a: Action, now: float, n: int) -> Action:
         """Log an action applied ``n`` basic periods after the period start (for the next
         measurement's pieces), count it by source and log the changes of the fallback
-        state."""
-        self._pieces.append((n, a.value))
+        state. An action is never dated before the one it followed: a late local can take a
+        datagram dated past the next tick before that tick, whose action then reaches the
+        plant second (at the packet's instant, where it is the last)."""
+        self._pieces.append((max(n, self._pieces[-1][0]), a.value))
         self.applied[a.source] += 1
         fb = a.source == "fallback"
         if fb != self._in_fallback:
