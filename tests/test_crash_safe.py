@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 
 import rt
 from dualrate.runtime.impairment import Impairer, link_impairments
@@ -212,7 +213,10 @@ def _rows(path: Path) -> list[dict[str, str]]:
 def test_a_local_killed_mid_run_leaves_every_period_but_the_last_two(tmp_path: Path) -> None:
     """SIGKILL after some periods: every period the remote saw begin, but the last two, is on
     disk, each row complete. The local is frozen (SIGSTOP) first, so that the remote's count
-    of its measurements is the number of periods begun, whatever the load."""
+    of its measurements is the number of periods begun, whatever the load. The fine log
+    holds whole periods from the first on, none the log has not: how far it lags depends on
+    the waits the local had for it (1-2 periods on a quiet machine; 8 behind of 13 once, with
+    two busy loops and another real-time test beside it)."""
     sc = load_scenario("experiment")
     args = [*rt.local_args(tmp_path, "", 60.0), "--fine-log", str(tmp_path / "l.fine.csv")]
     with rt.remote_thread(None) as (server, _, addr):
@@ -239,7 +243,10 @@ def test_a_local_killed_mid_run_leaves_every_period_but_the_last_two(tmp_path: P
     fine = np.loadtxt(tmp_path / "l.fine.csv", delimiter=",", skiprows=1, ndmin=2)
     spp = sc.config.timing.steps_per_period
     assert fine.shape[1] == 4 and fine.shape[0] % spp == 0
-    assert n - 2 <= fine.shape[0] // spp <= n
+    assert fine.shape[0] // spp <= n
+    t = sc.config.timing.t
+    assert_allclose(fine[:, 0], t * np.arange(fine.shape[0]), rtol=0, atol=1e-6)  # 9 digits
+    print(f"fine log: {fine.shape[0] // spp} periods of the log's {n}")
 
 
 @rt.realtime
@@ -283,10 +290,12 @@ def interrupted_summary(out: Path, scenario: str, axes: tuple[str, ...]) -> dict
     done = [f / "local.json" for f in folders]
     with rt.Processes() as procs:
         p = procs.start([*args, "--time-scale", "0.05", "--out", str(out), "--rt-priority", "0"])
-        rt.wait_for(lambda: all(f.exists() and json.loads(f.read_text())["complete"]
-                                for f in done), 120)  # fmt: skip
+        nominal = lambda: all(f.exists() and json.loads(f.read_text())["complete"]  # noqa: E731
+                              for f in done)  # fmt: skip
         next_log = out / "dd-np" / (axes[0] if axes else "") / "log.csv"
-        rt.wait_for(next_log.exists, 60)  # the next run began
+        for cond, timeout in ((nominal, 120), (next_log.exists, 60)):  # the next run began
+            rt.wait_for(lambda: cond() or p.poll() is not None, timeout)  # noqa: B023
+            assert p.poll() is None, p.communicate()[1]
         p.send_signal(signal.SIGTERM)
         assert p.wait(60) == 130
     summary: dict[str, Any] = json.loads((out / "summary.json").read_text())

@@ -10,7 +10,8 @@ write and fsynced every ``sync_every`` wall seconds; the stats JSON is written a
 the journal opens, and again at that interval, with ``"complete": false, "reason":
 "running"``. After a SIGKILL the log
 and the trace hold every period but the current one (and, within microseconds of a period's
-end, the one just closed), the fine log every period but the last one or two, and all parse.
+end, the one just closed), the fine log its first whole periods (every one but the last one
+or two when the local had waits for them: a starved local's lags more), and all parse.
 
 A period's row is final when the period closes: the actuator takes a control packet of
 period k only during period k (an older one is refused as late), so the record's ``tau``,
