@@ -14,7 +14,9 @@ from __future__ import annotations
 import argparse
 import importlib
 import pkgutil
+import signal
 import sys
+import threading
 from collections.abc import Sequence
 from typing import Any, NoReturn
 
@@ -105,6 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     first = words[0] if words and not words[0].startswith("-") else None
     parser = build_parser(first)
     args = parser.parse_args(words)
+    handlers = _signal_handlers()
     try:
         code = args.func(args)
     except InputError as exc:
@@ -129,7 +132,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"dualrate {args.command}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        for signum, handler in handlers:
+            signal.signal(signum, handler)
     return int(code or 0)
+
+
+def _signal_handlers() -> list[tuple[int, Any]]:
+    """SIGINT's and SIGTERM's handlers, which a command's own (``StopFlag``) replace: put
+    back when it ends, so that a command run in-process (tests, notebooks) leaves none
+    behind. Only the main thread sets handlers."""
+    if threading.current_thread() is not threading.main_thread():
+        return []
+    saved = [(s, signal.getsignal(s)) for s in (signal.SIGINT, signal.SIGTERM)]
+    return [(s, h) for s, h in saved if h is not None]
 
 
 if __name__ == "__main__":  # pragma: no cover

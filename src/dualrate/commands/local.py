@@ -278,7 +278,6 @@ def run(args: argparse.Namespace) -> int:
         )
         node.idle = journal.idle
     except BaseException:
-        stop.restore()
         sock.close()
         plant.close()
         if dash is not None:
@@ -297,7 +296,6 @@ def run(args: argparse.Namespace) -> int:
         journal.close(complete=reason == "finished", reason=reason)
         if dash is not None:
             dash.stop(args.dashboard_hold, stop)
-        stop.restore()
     report = node.report()
     refusal = report.stats["refusal"]
     if refusal is not None:

@@ -183,7 +183,6 @@ def run(args: argparse.Namespace) -> int:
     finally:
         if periodic is not None:
             periodic.close(complete=reason != "error", reason=reason)
-        stop.restore()
     st = final.get("packets", {"recv_lr": 0, "sent_rl": 0})
     print(
         f"dualrate remote: {st['recv_lr']} measurements in, {st['sent_rl']} control packets out",

@@ -88,36 +88,26 @@ def run(args: argparse.Namespace) -> int:
         private_key=args.opcua_key,
     )
     stop = StopFlag().install()
+    enter_realtime(args.rt_priority)  # before the server's thread starts: it inherits it
     try:
-        enter_realtime(args.rt_priority)  # before the server's thread starts: it inherits it
-        try:
-            url = twin.start()
-        except OSError as exc:
-            raise InputError(
-                "--listen", "address", f"{args.listen}: {exc.strerror or exc}"
-            ) from None
-        except RuntimeError as exc:
-            twin.stop()
-            raise InputError("--listen", "address", f"{args.listen}: {exc}") from None
-        gc.collect()
-        gc.freeze()  # the address space is built: a collection never scans it again
-        print(f"dualrate twin: listening on {url}", flush=True)
-        if args.opcua_cert is None:
-            print(
-                "dualrate twin: OPC UA without security (no --opcua-cert/--opcua-key)",
-                file=sys.stderr,
-            )
-        end = (
-            math.inf
-            if args.duration is None
-            else time.monotonic() + args.duration * args.time_scale
+        url = twin.start()
+    except OSError as exc:
+        raise InputError("--listen", "address", f"{args.listen}: {exc.strerror or exc}") from None
+    except RuntimeError as exc:
+        twin.stop()
+        raise InputError("--listen", "address", f"{args.listen}: {exc}") from None
+    gc.collect()
+    gc.freeze()  # the address space is built: a collection never scans it again
+    print(f"dualrate twin: listening on {url}", flush=True)
+    if args.opcua_cert is None:
+        print(
+            "dualrate twin: OPC UA without security (no --opcua-cert/--opcua-key)", file=sys.stderr
         )
-        try:
-            while not stop() and time.monotonic() < end:
-                time.sleep(0.05)
-        finally:
-            twin.stop()
+    end = math.inf if args.duration is None else time.monotonic() + args.duration * args.time_scale
+    try:
+        while not stop() and time.monotonic() < end:
+            time.sleep(0.05)
     finally:
-        stop.restore()
+        twin.stop()
     print(f"dualrate twin: {twin.writes} writes, {twin.reads} reads", file=sys.stderr)
     return 130 if stop.signum == signal.SIGINT else 0

@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import signal
 from types import FrameType
-from typing import Any
 
 
 class StopFlag:
-    """Becomes true on SIGINT or SIGTERM once :meth:`install` ran (main thread only);
-    :meth:`restore` gives both signals back the handlers they had.
+    """Becomes true on SIGINT or SIGTERM once :meth:`install` ran (main thread only).
 
     >>> f = StopFlag()
     >>> f(), f.set(), f()
@@ -19,7 +17,6 @@ class StopFlag:
     def __init__(self) -> None:
         self.signum: int | None = None
         self._set = False
-        self._before: dict[int, Any] = {}
 
     def __call__(self) -> bool:
         return self._set
@@ -28,13 +25,6 @@ class StopFlag:
         self._set, self.signum = True, signum
 
     def install(self) -> StopFlag:
-        for signum in (signal.SIGINT, signal.SIGTERM):
-            self._before[signum] = signal.signal(signum, self.set)
+        signal.signal(signal.SIGINT, self.set)
+        signal.signal(signal.SIGTERM, self.set)
         return self
-
-    def restore(self) -> None:
-        """Put back the handlers :meth:`install` replaced (a command run in-process, as the
-        tests and notebooks do, leaves none of its own behind); once is enough."""
-        while self._before:
-            signum, handler = self._before.popitem()
-            signal.signal(signum, handler)
