@@ -8,8 +8,10 @@ temporary folder first, so they never read a stale inventory.
 
 from __future__ import annotations
 
+import fcntl
 import importlib
 import inspect
+import os
 import pkgutil
 import re
 import subprocess
@@ -67,10 +69,17 @@ def inventory(tmp_path_factory: pytest.TempPathFactory) -> dict[str, set[str]]:
     newest = max(p.stat().st_mtime for p in _sources())
     if BUILT.exists() and BUILT.stat().st_mtime >= newest:
         return read_inventory(BUILT)
-    out = tmp_path_factory.mktemp("docs")
-    cmd = [sys.executable, "-m", "sphinx", "-b", "html", "-W", "--keep-going", "-q"]
-    proc = subprocess.run([*cmd, str(DOCS), str(out)], capture_output=True, text=True)
-    assert proc.returncode == 0, f"sphinx-build failed:\n{proc.stderr[-4000:]}"
+    # Built once per run: pytest-xdist's workers each run this module fixture, and two
+    # Sphinx runs at once race on the docs/api pages they both write.
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base  # this run's
+    out = root / "docs-build"
+    with open(root / "docs-build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (out / "objects.inv").exists():
+            cmd = [sys.executable, "-m", "sphinx", "-b", "html", "-W", "--keep-going", "-q"]
+            proc = subprocess.run([*cmd, str(DOCS), str(out)], capture_output=True, text=True)
+            assert proc.returncode == 0, f"sphinx-build failed:\n{proc.stderr[-4000:]}"
     return read_inventory(out / "objects.inv")
 
 
