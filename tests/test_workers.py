@@ -246,8 +246,8 @@ def test_ctrl_c_while_the_workers_start_is_one_line(tmp_path: Path, after: str) 
 
     argv = [sys.executable, "-m", "dualrate.cli", "montecarlo", "--runs", "20000",
             "--workers", "2", "--out", str(tmp_path / "mc")]  # fmt: skip
-    # SIGINT at its default: pytest's process may have it ignored (a shell's background job,
-    # an xdist worker), and a child inherits that; montecarlo then never saw the Ctrl-C
+    # SIGINT at its default: pytest's process may have it ignored (started as a background
+    # job of a shell), and a child inherits that; montecarlo then never saw the Ctrl-C
     p = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
                          start_new_session=True, preexec_fn=rt.default_sigint)  # fmt: skip
     try:
