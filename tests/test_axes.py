@@ -4,6 +4,7 @@ The real-time runs are in ``test_runtime_axes.py``."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import io
 import json
@@ -188,14 +189,11 @@ def test_local_start_at_in_the_past_is_one_line_and_exit_2(
 
 
 def _open_sockets() -> int:
-    return sum(1 for fd in Path("/proc/self/fd").iterdir() if "socket:" in _link(fd))
-
-
-def _link(fd: Path) -> str:
-    try:
-        return str(fd.readlink())
-    except OSError:
-        return ""
+    n = 0
+    for fd in Path("/proc/self/fd").iterdir():
+        with contextlib.suppress(OSError):  # a descriptor closed meanwhile
+            n += str(fd.readlink()).startswith("socket:")
+    return n
 
 
 @pytest.mark.parametrize(

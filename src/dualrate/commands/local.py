@@ -225,8 +225,9 @@ def run(args: argparse.Namespace) -> int:
         plant.close()
         raise InputError("--plant-io", io.kind, f"no reading at start-up ({exc})") from None
     stop = StopFlag().install()
-    dash = None
-    try:  # an error (a bad instant) or a signal before the loop: nothing left open
+    dash = journal = None
+    hold, reason = 0.0, "error"  # the page is held only once the loop has run
+    try:  # also an error before the loop (a bad instant) leaves nothing open
         if key is None:
             print("dualrate local: --insecure: packets are NOT authenticated", file=sys.stderr)
         session = LocalSession(
@@ -277,14 +278,7 @@ def run(args: argparse.Namespace) -> int:
             steps=sc.config.timing.steps(args.duration),
         )
         node.idle = journal.idle
-    except BaseException:
-        sock.close()
-        plant.close()
-        if dash is not None:
-            dash.stop()
-        raise
-    reason = "error"
-    try:
+        hold = args.dashboard_hold
         node.run(stop)
         if stop.signum is not None:
             reason = f"interrupted ({signal.Signals(stop.signum).name})"
@@ -293,9 +287,10 @@ def run(args: argparse.Namespace) -> int:
     finally:
         sock.close()
         plant.close()
-        journal.close(complete=reason == "finished", reason=reason)
+        if journal is not None:
+            journal.close(complete=reason == "finished", reason=reason)
         if dash is not None:
-            dash.stop(args.dashboard_hold, stop)
+            dash.stop(hold, stop)
     report = node.report()
     refusal = report.stats["refusal"]
     if refusal is not None:
