@@ -1,4 +1,4 @@
-"""Start-up: ``--help`` imports neither python-control, scipy.signal, matplotlib nor asyncua.
+"""Start-up: ``--help`` imports neither python-control, scipy.signal, matplotlib, asyncua nor numba.
 
 Each case runs in a fresh interpreter (a subprocess), since this test process has long
 imported everything. A behaviour test, not a timing test: ``benchmarks/startup.py`` times.
@@ -15,7 +15,7 @@ import pytest
 
 import dualrate.commands
 
-HEAVY = ("control", "scipy.signal", "matplotlib", "asyncua")
+HEAVY = ("control", "scipy.signal", "matplotlib", "asyncua", "numba")
 COMMANDS = sorted(
     m.name.replace("_", "-") for m in pkgutil.iter_modules(dualrate.commands.__path__)
 )
@@ -77,3 +77,21 @@ def test_experiment_choices_are_the_runtime_networked_strategies() -> None:
 
     got = probe("experiment", "--help")
     assert "{" + ",".join([*NETWORKED, "all"]) + "}" in str(got["help"])
+
+
+def test_the_remote_does_not_import_the_engines_compiler() -> None:
+    """The remote's table uses the batch predictor and estimators, not the engine's numba
+    kernel: importing it would add about half a second to every remote's start."""
+    code = (
+        "import sys, dualrate.runtime.remote, dualrate.runtime.remote_table; "
+        "from dualrate.simulate.batch.predictor import BatchPredictor; "
+        "print('numba' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+    code = (
+        "import sys; from dualrate.simulate.batch import BatchEngine; "
+        "print('numba' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "True"  # the probe sees it where it is imported

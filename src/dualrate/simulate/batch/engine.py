@@ -4,8 +4,10 @@ Inside a sensor period the plant input is piecewise constant, so the outputs of 
 are a linear function of the state at its start and of the *changes* of the effective input
 at the event instants: ``y_l = C A^l x_0 + sum_e dw_e C Gam_{l - n_e}``
 (``Gam_m = sum_{i<m} A^i B``, ``Gam_m = 0`` for ``m <= 0``). :class:`PeriodResponse` holds
-this for all runs as one matrix product ``BT @ XT`` plus, over the samples where the packets'
-arrival instants differ, a gather.
+this for all runs as the rows ``BT`` and the columns ``XT`` of a product plus, over the samples
+where the packets' arrival instants differ, a gather; the compiled kernel
+:func:`~dualrate.simulate.batch.kernel.period_outputs` forms the samples and folds them into
+the metrics.
 
 Examples
 --------
@@ -29,6 +31,7 @@ from threadpoolctl import threadpool_limits
 
 from dualrate.plant import FloatArray
 from dualrate.simulate.batch.arrays import IntArray, actuator_fn
+from dualrate.simulate.batch.kernel import NO_OUTPUT, NO_ROWS, NO_VALUES, period_outputs
 from dualrate.simulate.batch.lanes import Lane, arrivals
 from dualrate.simulate.batch.realisation import BatchRealisation
 from dualrate.simulate.batch.result import BatchResult, relative_index_runs
@@ -40,7 +43,9 @@ from dualrate.system import System
 class PeriodResponse:
     """One lane's outputs over a period, transposed: ``BT @ XT`` (samples x runs), plus
     ``dP * TabT[n_lo:n_hi, n_pkt]`` on the samples ``n_lo .. n_hi - 1`` of ``window``
-    (``(n_lo, n_hi, n_pkt, dP)``), where the packets' arrival instants differ."""
+    (``(n_lo, n_hi, n_pkt, dP)``), where the packets' arrival instants differ.
+
+    :meth:`BatchEngine.fold` hands it to the kernel."""
 
     XT: FloatArray
     BT: FloatArray
@@ -56,14 +61,6 @@ class NominalRun:
     u: FloatArray
     ymax: float
     ymin: float
-
-
-class _Buffers:
-    """A block's output samples and its gather, ``(L N, runs)`` each, reused every period."""
-
-    def __init__(self, LN: int, nb: int) -> None:
-        self.y = np.empty((LN, nb))
-        self.gather = np.empty((LN, nb))
 
 
 class BatchEngine:
@@ -117,16 +114,18 @@ class BatchEngine:
             lane = Lane(self, "nominal", 1)
             lane.start_at_rest()
             LN, n_steps = self.LN, self.n_steps
-            y, u = np.empty(n_steps), np.empty(n_steps)
+            y, u = np.empty((1, n_steps)), np.empty(n_steps)
             u_buf = np.empty((LN, 1))
             no_loss = np.zeros(1, dtype=bool)
             zero_tau = np.zeros(1, dtype=np.int64)
+            zeros = np.zeros(LN)
             for k in range(self.n_periods):
                 lo = k * LN
                 width = min(LN, n_steps - lo)
                 out = lane.period(k, no_loss, no_loss, zero_tau, u_buf)
-                y[lo : lo + width] = self._samples(self._response(lane, *out))[:width, 0]
+                self.fold(self._response(lane, *out), zeros[:width], lane, y[:, lo : lo + width])
                 u[lo : lo + width] = u_buf[:width, 0]
+            y = y[0]
             self._nominal = NominalRun(y, u, float(y.max()), float(y.min()))
         return self._nominal
 
@@ -169,25 +168,25 @@ class BatchEngine:
         lane.xT = xT
         return PeriodResponse(XT, BT, window)
 
-    def _samples(
-        self, resp: PeriodResponse, sl: slice = slice(None), bufs: _Buffers | None = None
-    ) -> FloatArray:
-        """Output samples ``(L N, runs of sl)`` of a period's response (in ``bufs``, if
-        given, of as many runs)."""
-        XT = resp.XT[:, sl]
-        nb = XT.shape[1]
-        if bufs is None:
-            bufs = _Buffers(self.LN, nb)
-        out, gather = bufs.y[:, :nb], bufs.gather[:, :nb]
-        Y = np.matmul(resp.BT, XT, out=out)
-        if resp.window is not None:
+    def fold(
+        self,
+        resp: PeriodResponse,
+        y_nom: FloatArray,
+        lane: Lane,
+        Y: FloatArray = NO_OUTPUT,
+    ) -> None:
+        """The first ``len(y_nom)`` output samples of a period's response, folded into the
+        lane's metrics (``E``, ``ymax``, ``ymin``) against nominal's ``y_nom``, and written
+        to ``Y`` (``(runs, samples)``) if it is given: :func:`period_outputs`."""
+        if resp.window is None:
+            n_lo = n_hi = 0
+            rows, dP = NO_ROWS, NO_VALUES
+        else:
             n_lo, n_hi, rows, dP = resp.window
-            # Y[n_lo:n_hi] += TabT[n_lo:n_hi, rows] * dP, the gather by take, in place (the
-            # indices are in range: mode "clip" skips the check and the buffering of out)
-            g = np.take(self.TabT[n_lo:n_hi], rows[sl], 1, gather[: n_hi - n_lo], mode="clip")
-            np.multiply(g, dP[sl], out=g)
-            np.add(Y[n_lo:n_hi], g, out=Y[n_lo:n_hi])
-        return Y
+        period_outputs(
+            resp.BT, resp.XT, self.TabT, n_lo, n_hi, rows, dP, y_nom, lane.E, lane.ymax,
+            lane.ymin, Y,
+        )  # fmt: skip
 
     def _tail(self, n_hi: int) -> FloatArray:
         tail = self._tails.get(n_hi)
@@ -205,7 +204,6 @@ class BatchEngine:
         realisation: BatchRealisation,
         *,
         keep_y: bool = False,
-        block: int = 512,
         progress: Callable[[float], None] | None = None,
     ) -> BatchResult:
         """Simulate ``strategies`` on every run of ``realisation`` (all in one batch).
@@ -213,8 +211,8 @@ class BatchEngine:
         Nominal and DD-NP are always simulated too, since E and O are taken against
         nominal and J1 and J2 against DD-NP of the same run; nominal, which sees no
         network, is the same for every run and is simulated once. The controller logic runs on
-        all runs at once; the output samples are produced and reduced ``block`` runs at a
-        time, so that they stay in cache. E and O mirror
+        all runs at once; the output samples are formed and reduced by the compiled kernel
+        (:meth:`fold`), which keeps none of them. E and O mirror
         :func:`dualrate.metrics.accumulated_error` and
         :func:`~dualrate.metrics.overshoot_deviation`, reduced period by period (they take
         whole responses, which are not kept). ``keep_y`` keeps every output and action
@@ -239,40 +237,20 @@ class BatchEngine:
         us = {lane.name: np.empty((R, n_steps)) for lane in lanes} if keep_y else {}
         u_bufs = {lane.name: np.empty((LN, R)) for lane in lanes} if keep_y else {}
         n_tau_all = arrivals(self.tm, realisation.tau)
-        blocks = [slice(a, min(R, a + block)) for a in range(0, R, block)]
-        bufs = {nb: _Buffers(LN, nb) for nb in {sl.stop - sl.start for sl in blocks}}
-        ones = np.ones(LN)
-        # Nominal's samples repeated over a block's runs: a plain subtraction is several
-        # times faster than one that broadcasts a column.
-        y_nom_rows = np.empty((LN, max(sl.stop - sl.start for sl in blocks)))
         for k in range(self.n_periods):
             lo = k * LN
             width = min(LN, n_steps - lo)
             cols = slice(lo, lo + width)
-            np.copyto(y_nom_rows[:width], nominal.y[cols, None])
-            responses = []
+            y_nom = nominal.y[cols]
             for lane in lanes:
                 lr, rl, nt = realisation.lr_lost[:, k], realisation.rl_lost[:, k], n_tau_all[:, k]
                 out = lane.period(k, lr, rl, nt, u_bufs.get(lane.name), realisation.z(k))
-                responses.append(self._response(lane, *out))
-            if keep_y:
-                for lane in lanes:
+                resp = self._response(lane, *out)
+                if keep_y:
                     us[lane.name][:, cols] = u_bufs[lane.name][:width].T
-            for sl in blocks:
-                nb = sl.stop - sl.start
-                b = bufs[nb]
-                y_nom = y_nom_rows[:width, :nb]
-                for lane, resp in zip(lanes, responses, strict=True):
-                    # Samples are rows, runs are columns: the reductions run along rows.
-                    Y = self._samples(resp, sl, b)[:width]
-                    if keep_y:
-                        ys[lane.name][sl, cols] = Y.T
-                    mx, mn = lane.ymax[sl], lane.ymin[sl]
-                    np.maximum(mx, Y.max(axis=0), out=mx)
-                    np.minimum(mn, Y.min(axis=0), out=mn)
-                    D = np.subtract(Y, y_nom, out=Y)  # Y is not needed any more
-                    np.abs(D, out=D)
-                    lane.E[sl] += ones[:width] @ D  # column sums, by BLAS
+                    self.fold(resp, y_nom, lane, ys[lane.name][:, cols])
+                else:
+                    self.fold(resp, y_nom, lane)
             if progress is not None:
                 progress(R / self.n_periods)
         if keep_y:
