@@ -102,6 +102,24 @@ def test_grid_seeds_are_independent_per_point() -> None:
     assert len(set(a) | set(b)) == 10
 
 
+def test_grid_point_on_the_batch_engine_is_the_reference_simulators_median() -> None:
+    """The grid's batch point against its seeds on the reference simulator, one by one."""
+    sc = dataclasses.replace(load_scenario("paper"), duration=4.0)
+    got = tables.grid(sc, 3, p_values=(0.1, 0.4), M_values=(2,), workers=1)
+    for j, p in enumerate((0.1, 0.4)):
+        point = sc.variant(p=p, M=2)
+        per_seed = run_seeds(
+            sc, tables.grid_seeds(sc, j, 3), tables.TABLE1_STRATEGIES,
+            config=point.config, network=point.network, workers=1,
+        )  # fmt: skip
+        for name in ("dd-p", "di-p"):
+            for jn in ("J1", "J2"):
+                want = np.median([s[name][jn] for s in per_seed])
+                assert got[name][f"{jn}_p50"][0][j] == pytest.approx(want, abs=1e-9)
+    # the losses differ between the points, and so do the medians
+    assert got["dd-p"]["J1_p50"][0][0] != got["dd-p"]["J1_p50"][0][1]
+
+
 def test_mismatch_reference_is_the_unmismatched_response() -> None:
     sc = load_scenario("paper")
     m = tables.mismatch(sc, sc.realise(), q=(0.0, 30.0), r=(0.0, 12.0))

@@ -27,8 +27,8 @@ def summarise(
     results: Mapping[str, SimulationResult], reference: Any = None, *, paper_only: bool = False
 ) -> dict[str, dict[str, Any]]:
     """``{strategy: {E, O, J1, J2, IAE, overshoot_pct, settling_s}}``; with ``paper_only``,
-    the paper's indexes ``{E, O, J1, J2}`` alone, the same numbers (the p x M grid needs
-    no more; the rest is about 5 % of a grid cell's time).
+    the paper's indexes ``{E, O, J1, J2}`` alone, the same numbers (the rest is about 5 %
+    of a simulation's time).
 
     Indexes that need a missing comparison response (nominal, or DD-NP) are ``None``.
     ``settling_s`` (2 % band) is computed per step when ``reference`` is

@@ -63,9 +63,6 @@ class Job:
         Network; ``None`` for the scenario's.
     duration : float or None
         Seconds; ``None`` for the scenario's.
-    paper_only : bool
-        Summarise the paper's indexes E, O, J1 and J2 alone
-        (:func:`~dualrate.summary.summarise`).
     """
 
     seed: int
@@ -73,7 +70,6 @@ class Job:
     config: ControllerConfig | None = None
     network: NetworkModel | None = None
     duration: float | None = None
-    paper_only: bool = False
 
 
 def fast_system(
@@ -134,7 +130,7 @@ def _run(job: Job) -> Summary:
     for name in job.strategies:
         if name != "nominal":
             results[name] = simulate(system, name, real, duration=duration)
-    return summarise(results, sc.reference, paper_only=job.paper_only)
+    return summarise(results, sc.reference)
 
 
 def pool_map(

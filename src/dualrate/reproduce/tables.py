@@ -10,7 +10,6 @@ study uses its own independent seeds ``SeedSequence([seed, g]).generate_state(S)
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -22,12 +21,10 @@ from dualrate.metrics import accumulated_error, overshoot_deviation, relative_in
 from dualrate.network.realisation import Realisation
 from dualrate.references import FilteredSteps
 from dualrate.reproduce.montecarlo import (
-    Job,
     Summary,
     band,
     fast_system,
     pool_map,
-    run_jobs,
     run_seeds,
     worker_reference,
     worker_scenario,
@@ -242,35 +239,40 @@ def grid(
     """Median J1 (and J2) of DD-P and DI-P over ``p x M``; rows M, columns p.
 
     At each point both links lose packets with probability ``p``, capped at ``M`` in a
-    row, and the controller is designed for that ``M`` (``H = M``).
+    row, and the controller is designed for that ``M`` (``H = M``). A point's seeds
+    (:func:`grid_seeds`) run as one batch of the batch engine
+    (:func:`~dualrate.simulate.batch.simulate_batch`), whose indexes agree with the
+    reference simulator's to 1e-9 (``tests/test_batch_agreement.py``); the points are the
+    tasks of the pool.
     """
-    jobs: list[Job] = []
-    points: list[tuple[int, int]] = []
-    g = 0
-    for i, M in enumerate(M_values):
-        for j, p in enumerate(p_values):
-            point = sc.variant(p=p, M=M)
-            for s in grid_seeds(sc, g, n_seeds):
-                jobs.append(Job(s, TABLE1_STRATEGIES, point.config, point.network, paper_only=True))
-                points.append((i, j))
-            g += 1
-    res = run_jobs(sc, jobs, workers=workers, progress=progress)
+    points = [sc.variant(p=p, M=M) for M in M_values for p in p_values]
+    tasks = [(point, grid_seeds(sc, g, n_seeds)) for g, point in enumerate(points)]
+    res = pool_map(sc, _grid_point, tasks, workers=workers, progress=progress)
     shape = (len(M_values), len(p_values))
     out: dict[str, Any] = {"p": list(p_values), "M": list(M_values), "seeds_per_point": n_seeds}
     for name in ("dd-p", "di-p"):
         for jn in ("J1", "J2"):
-            cells: list[list[list[float]]] = [[[] for _ in p_values] for _ in M_values]
-            for (i, j), summ in zip(points, res, strict=True):
-                v = summ[name][jn]
-                if v is not None and not math.isnan(v):
-                    cells[i][j].append(float(v))
             med = np.full(shape, np.nan)
-            for i in range(shape[0]):
-                for j in range(shape[1]):
-                    if cells[i][j]:
-                        med[i, j] = float(np.median(cells[i][j]))
+            for g, point_res in enumerate(res):
+                v = point_res[name][jn]
+                v = v[~np.isnan(v)]
+                if v.size:
+                    med[np.unravel_index(g, shape)] = float(np.median(v))
             out.setdefault(name, {})[f"{jn}_p50"] = med.tolist()
     return out
+
+
+def _grid_point(task: tuple[Scenario, list[int]]) -> dict[str, dict[str, np.ndarray]]:
+    """One point of :func:`grid`: J1 and J2 of DD-P and DI-P on each of its seeds."""
+    from dualrate.simulate.batch import realise_batch, simulate_batch
+
+    point, seeds = task
+    dur = point.duration
+    real = realise_batch(
+        point.network, point.n_periods(dur), seeds, point.config.timing.t, sensor=point.sensor
+    )
+    res = simulate_batch(point.system(), ["dd-p", "di-p"], real, duration=dur)
+    return {n: {"J1": res.J1[n], "J2": res.J2[n]} for n in ("dd-p", "di-p")}
 
 
 def _mismatch_filter(filter_tau: float) -> tuple[list[list[float]], list[list[float]]]:
