@@ -31,7 +31,7 @@ import numpy as np
 
 from dualrate.network.model import NetworkModel
 from dualrate.parallel import run_tasks, worker_cpu_s
-from dualrate.simulate.batch import BatchResult, realise_batch, simulate_batch
+from dualrate.simulate.batch.result import BatchResult
 from dualrate.system import System
 
 if TYPE_CHECKING:
@@ -125,6 +125,10 @@ def _simulate_chunk(
     if watch is not None:  # told of the start, then of each period as progress is
         watch.start()
         progress = _Both(progress, watch)
+    # The engine (and numba, its compiler) is imported where a chunk runs: a parent that
+    # hands every chunk to workers does not import it while they start.
+    from dualrate.simulate.batch import realise_batch, simulate_batch
+
     seeds = list(range(first, stop))
     real = realise_batch(network, n_periods, seeds, system.config.timing.t, sensor=system.sensor)
     return simulate_batch(
