@@ -61,9 +61,10 @@ def run(args: argparse.Namespace) -> int:
     workers = opt.at_least(args, "workers")
     tasks = -(-args.runs // args.chunk)
     if args.dask is None and min(workers, tasks) > 1:
-        # The workers import the engine (and scipy.linalg, for the plant's discretisations)
-        # while this process loads the scenario.
-        engine = ["dualrate.simulate.montecarlo", "scipy.linalg"]
+        # The workers import the engine (numba's kernel included, and scipy.linalg, for the
+        # plant's discretisations) while this process loads the scenario; this process does
+        # not import the engine.
+        engine = ["dualrate.simulate.montecarlo", "dualrate.simulate.batch.engine", "scipy.linalg"]
         start_workers(min(workers, tasks), preload=engine)
     from tqdm import tqdm
 
