@@ -140,19 +140,21 @@ def pool_map(
     *,
     workers: int | None = None,
     progress: str | None = None,
+    unit: str = "seed",
 ) -> list[R]:
     """``[fn(item) for item in items]`` on a process pool whose workers know ``sc``.
 
     ``fn`` must be a module-level function; inside it, :func:`worker_scenario` and
     :func:`worker_reference` give the scenario and its reference. ``workers`` as
     :func:`dualrate.parallel.run_tasks` has it (``None``: every core; 1 runs in this
-    process); ``progress`` labels a tqdm bar on stderr (none when stderr is not a terminal).
+    process); ``progress`` labels a tqdm bar on stderr (none when stderr is not a terminal),
+    in ``unit`` (a task each).
     """
     bar = None
     if progress is not None:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(items), desc=progress, unit="seed", leave=False, disable=None)
+        bar = tqdm(total=len(items), desc=progress, unit=unit, leave=False, disable=None)
     try:
         return run_tasks(
             fn,

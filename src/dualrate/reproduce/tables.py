@@ -247,7 +247,7 @@ def grid(
     """
     points = [sc.variant(p=p, M=M) for M in M_values for p in p_values]
     tasks = [(point, grid_seeds(sc, g, n_seeds)) for g, point in enumerate(points)]
-    res = pool_map(sc, _grid_point, tasks, workers=workers, progress=progress)
+    res = pool_map(sc, _grid_point, tasks, workers=workers, progress=progress, unit="point")
     shape = (len(M_values), len(p_values))
     out: dict[str, Any] = {"p": list(p_values), "M": list(M_values), "seeds_per_point": n_seeds}
     for name in ("dd-p", "di-p"):
