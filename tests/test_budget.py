@@ -68,23 +68,34 @@ def test_the_eta_counts_whole_chunks_per_process() -> None:
     assert cost.eta(runs=50, chunk=100, workers=2) == 1.0 + 0.5
 
 
-@pytest.mark.parametrize("workers", ["1", "2"])
-def test_the_eta_is_told_once_from_the_first_chunk(
-    tmp_path: Path,
-    capfd: pytest.CaptureFixture[str],
-    monkeypatch: pytest.MonkeyPatch,
-    workers: str,
-) -> None:
-    """In this process or, with workers, by the worker of the first chunk (its stderr)."""
-    import dualrate.commands.montecarlo as mc
+ETA_PROBE = """
+import sys
+import dualrate.commands.montecarlo as mc
+from dualrate.cli import main
+mc.ETA_FROM = 10
+sys.exit(main(sys.argv[1:]))
+"""
 
-    monkeypatch.setattr(mc, "ETA_FROM", 10)
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_the_eta_is_told_once_from_the_first_chunk(tmp_path: Path, workers: str) -> None:
+    """In this process or, with workers, by the worker of the first chunk (its stderr).
+
+    In a process of its own: a worker writes to the stderr of the fork server, which is
+    that of the process when it started the server; in this test process, an earlier
+    test's captured one."""
+    import subprocess
+    import sys
+
     argv = ["montecarlo", "--runs", "20", "--duration", "3", "--chunk", "10"]
-    assert main([*argv, "--workers", workers, "--out", str(tmp_path)]) == 0
-    err = capfd.readouterr().err
+    argv += ["--workers", workers, "--out", str(tmp_path)]
+    proc = subprocess.run(
+        [sys.executable, "-c", ETA_PROBE, *argv], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr
     line = "dualrate montecarlo: 20 runs, results about 0.00432 MB; ETA about "
-    assert err.count(line) == 1
-    assert f"on {workers} process(es) (from the first chunk: " in err
+    assert proc.stderr.count(line) == 1, proc.stderr
+    assert f"on {workers} process(es) (from the first chunk: " in proc.stderr
 
 
 def test_the_first_chunk_eta_extrapolates_its_periods(monkeypatch: pytest.MonkeyPatch) -> None:
