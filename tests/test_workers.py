@@ -224,6 +224,41 @@ def test_a_call_given_up_on_runs_none_of_its_queued_tasks(tmp_path: Path) -> Non
     assert run_tasks(operator.neg, [(1,), (2,)], workers=2) == [-1, -2]  # the pool goes on
 
 
+def _signals(pid: int, field: str) -> int:
+    """A signal mask of ``/proc/PID/status`` (``SigBlk``, ``ShdPnd``, ...), 0 if it is gone."""
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith(f"{field}:"):
+                return int(line.split()[1], 16)
+    except (FileNotFoundError, ProcessLookupError):
+        pass
+    return 0
+
+
+@rt.realtime
+def test_a_worker_waiting_for_a_task_is_not_ended_by_a_ctrl_c() -> None:
+    """A terminal's Ctrl-C reaches the workers too. One waiting for its next task holds
+    SIGINT blocked (it would die of it there with a traceback, outside the pool's ``try``):
+    the signal stays pending, and the worker ends cleanly when the pool stops."""
+    import signal
+
+    from dualrate import parallel
+
+    parallel._shutdown()  # a pool of this test's own
+    assert run_tasks(operator.neg, [(1,), (2,)], workers=2) == [-1, -2]
+    pool = parallel._POOL
+    assert pool is not None
+    procs = dict(pool._processes)
+    bit = 1 << (signal.SIGINT - 1)
+    for pid in procs:
+        rt.wait_for(lambda pid=pid: _signals(pid, "SigBlk") & bit, 30)  # waiting, blocked
+        os.kill(pid, signal.SIGINT)
+    for pid in procs:
+        rt.wait_for(lambda pid=pid: _signals(pid, "ShdPnd") & bit, 30)  # pending, alive
+    parallel._shutdown()
+    assert [p.exitcode for p in procs.values()] == [0] * len(procs)
+
+
 def _maps(pid: int) -> bytes:
     try:
         return Path(f"/proc/{pid}/maps").read_bytes()
@@ -231,21 +266,32 @@ def _maps(pid: int) -> bytes:
         return b""
 
 
+COMMANDS = {
+    "montecarlo": ["montecarlo", "--runs", "20000", "--workers", "2"],
+    # the workers wait for their tasks while this process probes the first point
+    "sweep": ["sweep", "--grid", "p=0.1;0.2;0.3;0.4", "--runs", "3000", "--workers", "2"],
+}
+
+
 @rt.realtime
-@pytest.mark.parametrize("after", ["server", "workers"])
-def test_ctrl_c_while_the_workers_start_is_one_line(tmp_path: Path, after: str) -> None:
+@pytest.mark.parametrize(
+    ("command", "after"),
+    [("montecarlo", "server"), ("montecarlo", "workers"), ("sweep", "workers")],
+)
+def test_ctrl_c_while_the_workers_start_is_one_line(
+    tmp_path: Path, command: str, after: str
+) -> None:
     """A terminal's Ctrl-C (SIGINT to the whole process group) while the fork server
-    imports the engine, or once the workers are forked, ends ``montecarlo --workers 2``
-    with exit 130 and its one line: no traceback from the server, a worker or the
-    executor's exit, and no process left. The signal is sent when the processes are seen
-    (``/proc``), not after a time."""
+    imports the engine, or once the workers are forked (running a task, or waiting for
+    one), ends ``montecarlo --workers 2`` (and ``sweep``) with exit 130 and its one line:
+    no traceback from the server, a worker or the executor's exit, and no process left.
+    The signal is sent when the processes are seen (``/proc``), not after a time."""
     import signal
     import subprocess
     import sys
     import time
 
-    argv = [sys.executable, "-m", "dualrate.cli", "montecarlo", "--runs", "20000",
-            "--workers", "2", "--out", str(tmp_path / "mc")]  # fmt: skip
+    argv = [sys.executable, "-m", "dualrate.cli", *COMMANDS[command], "--out", str(tmp_path / "o")]
     # SIGINT at its default: pytest's process may have it ignored (started as a background
     # job of a shell), and a child inherits that; montecarlo then never saw the Ctrl-C
     p = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
@@ -277,7 +323,7 @@ def test_ctrl_c_while_the_workers_start_is_one_line(tmp_path: Path, after: str) 
     assert p.returncode == 130, err
     # Its own lines only (the ETA, which a worker may print after the Ctrl-C, and the stop):
     lines = err.strip().splitlines()
-    assert lines.count("dualrate montecarlo: interrupted") == 1, err
-    assert all(ln.startswith("dualrate montecarlo: ") for ln in lines), err
+    assert lines.count(f"dualrate {command}: interrupted") == 1, err
+    assert all(ln.startswith(f"dualrate {command}: ") for ln in lines), err
     assert "Traceback" not in err, err
     assert not left

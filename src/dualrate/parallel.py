@@ -144,11 +144,12 @@ def _task(
     global _INITIALISED
     if _ABANDONED is not None and _ABANDONED[call[1] % _RING] == call[1]:
         raise RuntimeError("workers: the call was given up on")
-    c0 = time.process_time()
-    if initializer is not None and _INITIALISED != call:
-        initializer(*pickle.loads(initargs))
-        _INITIALISED = call
-    return fn(*args), time.process_time() - c0
+    with workerprocs.task_interruptible():
+        c0 = time.process_time()
+        if initializer is not None and _INITIALISED != call:
+            initializer(*pickle.loads(initargs))
+            _INITIALISED = call
+        return fn(*args), time.process_time() - c0
 
 
 def _pool(workers: int, preload: tuple[str, ...] = ()) -> ProcessPoolExecutor:

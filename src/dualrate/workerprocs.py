@@ -8,10 +8,11 @@ once:
 - single-threaded, with one native thread per library (BLAS, OpenMP: :data:`THREAD_VARIABLES`
   set to 1 for it), and with the engine imported (``preload``), so that a worker starts in
   milliseconds with the engine imported;
-- with SIGINT blocked, in the server and so in every worker it forks until the worker has
-  started (:func:`worker_init` unblocks it). A terminal's Ctrl-C goes to the whole process
-  group; a server still importing, or a worker still starting, would die of it with a
-  traceback. The calling process handles it and stops them.
+- with SIGINT blocked, in the server and so in every worker it forks. A worker takes it
+  only while it runs a task (:func:`task_interruptible`). A terminal's Ctrl-C goes to the
+  whole process group; a server still importing, a worker still starting, or one waiting
+  for its next task (outside the pool's ``try``) would die of it with a traceback. The
+  calling process handles it and stops them; a task under way is stopped by it.
 
 Each worker also limits the thread pools with threadpoolctl (:func:`worker_init`), so that
 ``W`` workers use ``W`` cores and not ``W`` times the BLAS threads.
@@ -24,11 +25,12 @@ start) ahead of that hook.
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
 import signal
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
@@ -38,6 +40,8 @@ _SERVER_STARTED = False
 _HOOKED: set[Callable[[], None]] = set()  # the functions before_executor_exit registered
 _LIMITS: Any = None
 """In a worker: its threadpoolctl limiter, kept alive for the worker's lifetime."""
+_HOLDS_SIGINT = False
+"""In a local worker: SIGINT is blocked but while a task runs (:func:`task_interruptible`)."""
 
 
 def context(preload: tuple[str, ...]) -> multiprocessing.context.BaseContext:
@@ -90,9 +94,9 @@ def _on_thread_without_sigint(fn: Callable[[], None]) -> None:
 
 def worker_init() -> None:
     """A worker's initializer: one thread per native library, loaded or to be loaded; and
-    SIGINT unblocked, so that a Ctrl-C from now on stops the task it runs (the calling
-    process is stopping the pool then). A Ctrl-C that came while it started is dropped."""
-    global _LIMITS
+    SIGINT left blocked, taken while a task runs (:func:`task_interruptible`). A Ctrl-C that
+    came while it started is dropped."""
+    global _LIMITS, _HOLDS_SIGINT
     from threadpoolctl import threadpool_limits
 
     os.environ.update(dict.fromkeys(THREAD_VARIABLES, "1"))
@@ -101,7 +105,23 @@ def worker_init() -> None:
         return
     if signal.SIGINT in signal.sigpending():
         signal.sigtimedwait({signal.SIGINT}, 0)
-    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+    _HOLDS_SIGINT = True
+
+
+@contextlib.contextmanager
+def task_interruptible() -> Iterator[None]:
+    """In a local worker, SIGINT unblocked while the block runs (a task): a Ctrl-C from then
+    stops the task, which the pool reports to the calling process (stopping the pool by
+    then); one that came while the worker waited for the task stops it as it starts.
+    Elsewhere (this process, a Dask worker) nothing changes."""
+    if not _HOLDS_SIGINT:
+        yield
+        return
+    try:  # a pending SIGINT is raised as soon as it is unblocked: it is blocked again
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
 
 
 def before_executor_exit(fn: Callable[[], None]) -> None:

@@ -61,11 +61,9 @@ def run(args: argparse.Namespace) -> int:
     workers = opt.at_least(args, "workers")
     tasks = -(-args.runs // args.chunk)
     if args.dask is None and min(workers, tasks) > 1:
-        # The workers import the engine (numba's kernel included, and scipy.linalg, for the
-        # plant's discretisations) while this process loads the scenario; this process does
-        # not import the engine.
-        engine = ["dualrate.simulate.montecarlo", "dualrate.simulate.batch.engine", "scipy.linalg"]
-        start_workers(min(workers, tasks), preload=engine)
+        # The workers import the engine while this process loads the scenario; this process
+        # does not import the engine.
+        start_workers(min(workers, tasks), preload=ENGINE_MODULES)
     from tqdm import tqdm
 
     from dualrate.scenarios import load_scenario
@@ -113,6 +111,13 @@ def run(args: argparse.Namespace) -> int:
 
 ETA_FROM = 10_000
 """Runs from which the ETA is told, from the first chunk's first periods."""
+
+
+ENGINE_MODULES = ("dualrate.simulate.montecarlo", "dualrate.simulate.batch.engine", "scipy.linalg")
+"""What the fork server imports for workers that run the batch engine: the engine, numba's
+kernel included, and scipy.linalg, for the plants' discretisations. A worker that imported
+them at its first task would be importing for a second or more, and a Ctrl-C then could
+end it with a traceback."""
 
 
 def first_chunk_eta(
