@@ -113,7 +113,11 @@ def test_the_local_drives_a_plain_server_at_every_fast_instant(tmp_path: Path) -
     assert len(writes) >= len(instants), f"{len(writes)} writes for {len(instants)} instants"
     log = np.genfromtxt(tmp_path / "l.csv", delimiter=",", names=True)
     last = log["t"] >= duration - 1.0
-    err = np.max(np.abs(log["y"][last] - log["r"][last]))
+    # y is NaN in a period whose sample was not taken yet when the run ended (the last,
+    # on a loaded machine: one failed so in a loaded run of make test); every other has one
+    sampled = last & ~np.isnan(log["y"])
+    assert sampled.sum() >= last.sum() - 1, log[last]
+    err = np.max(np.abs(log["y"][sampled] - log["r"][sampled]))
     print(f"plain server: {len(writes)} writes, {sum(hit)}/{len(instants)} instants, |e| {err:.3g}")
     assert err <= 0.05 * 0.05
 
