@@ -266,32 +266,22 @@ def _maps(pid: int) -> bytes:
         return b""
 
 
-COMMANDS = {
-    "montecarlo": ["montecarlo", "--runs", "20000", "--workers", "2"],
-    # the workers wait for their tasks while this process probes the first point
-    "sweep": ["sweep", "--grid", "p=0.1;0.2;0.3;0.4", "--runs", "3000", "--workers", "2"],
-}
-
-
 @rt.realtime
-@pytest.mark.parametrize(
-    ("command", "after"),
-    [("montecarlo", "server"), ("montecarlo", "workers"), ("sweep", "workers")],
-)
-def test_ctrl_c_while_the_workers_start_is_one_line(
-    tmp_path: Path, command: str, after: str
-) -> None:
+@pytest.mark.parametrize("after", ["server", "workers"])
+def test_ctrl_c_while_the_workers_start_is_one_line(tmp_path: Path, after: str) -> None:
     """A terminal's Ctrl-C (SIGINT to the whole process group) while the fork server
-    imports the engine, or once the workers are forked (running a task, or waiting for
-    one), ends ``montecarlo --workers 2`` (and ``sweep``) with exit 130 and its one line:
-    no traceback from the server, a worker or the executor's exit, and no process left.
-    The signal is sent when the processes are seen (``/proc``), not after a time."""
+    imports the engine, or once the workers are forked, ends ``montecarlo --workers 2``
+    with exit 130 and its one line: no traceback from the server, a worker or the
+    executor's exit, and no process left. The signal is sent when the processes are seen
+    (``/proc``), not after a time. (A worker waiting for a task: the test above.)"""
     import signal
     import subprocess
     import sys
     import time
 
-    argv = [sys.executable, "-m", "dualrate.cli", *COMMANDS[command], "--out", str(tmp_path / "o")]
+    command = "montecarlo"
+    argv = [sys.executable, "-m", "dualrate.cli", "montecarlo", "--runs", "20000",
+            "--workers", "2", "--out", str(tmp_path / "mc")]  # fmt: skip
     # SIGINT at its default: pytest's process may have it ignored (started as a background
     # job of a shell), and a child inherits that; montecarlo then never saw the Ctrl-C
     p = subprocess.Popen(argv, stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True,
