@@ -52,8 +52,8 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from dualrate.commands.montecarlo import ENGINE_MODULES, ETA_FROM
-    from dualrate.parallel import default_workers, run_tasks, start_workers
+    from dualrate.commands.montecarlo import ETA_FROM
+    from dualrate.parallel import default_workers, run_tasks
     from dualrate.scenarios import load_scenario
     from dualrate.simulate.budget import check_memory, format_duration, probe
     from dualrate.simulate.montecarlo import METRICS, STATS
@@ -85,8 +85,6 @@ def run(args: argparse.Namespace) -> int:
     check_memory(args.runs, names, concurrent=min(workers, len(points)))
     check_folder(args.out, "--out", [f"sweep.{args.format}", "sweep.png"])
     tasks = [(args.scenario, pt, names, args.runs, args.duration, args.seed) for pt in points]
-    if args.dask is None and min(workers, len(points)) > 1:
-        start_workers(min(workers, len(points)), preload=ENGINE_MODULES)  # beside the probe
     if len(points) * args.runs >= ETA_FROM:
         v = apply_point(sc, points[0])
         dur = v.duration if args.duration is None else args.duration
