@@ -115,9 +115,9 @@ ETA_FROM = 10_000
 
 ENGINE_MODULES = ("dualrate.simulate.montecarlo", "dualrate.simulate.batch.engine", "scipy.linalg")
 """What the fork server imports for workers that run the batch engine: the engine, numba's
-kernel included, and scipy.linalg, for the plants' discretisations. A worker that imported
-them at its first task would be importing for a second or more, and a Ctrl-C then could
-end it with a traceback."""
+kernel included, and scipy.linalg, for the plants' discretisations. Imported there, while
+this process loads the scenario; a worker that imported them at its first task would spend
+a second or more on it."""
 
 
 def first_chunk_eta(
