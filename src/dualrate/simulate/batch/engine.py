@@ -242,9 +242,10 @@ class BatchEngine:
             width = min(LN, n_steps - lo)
             cols = slice(lo, lo + width)
             y_nom = nominal.y[cols]
+            lr, rl, nt = realisation.lr_lost[:, k], realisation.rl_lost[:, k], n_tau_all[:, k]
+            z = realisation.z(k)
             for lane in lanes:
-                lr, rl, nt = realisation.lr_lost[:, k], realisation.rl_lost[:, k], n_tau_all[:, k]
-                out = lane.period(k, lr, rl, nt, u_bufs.get(lane.name), realisation.z(k))
+                out = lane.period(k, lr, rl, nt, u_bufs.get(lane.name), z)
                 resp = self._response(lane, *out)
                 if keep_y:
                     us[lane.name][:, cols] = u_bufs[lane.name][:width].T
