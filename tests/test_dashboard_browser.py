@@ -130,7 +130,6 @@ def follow_live_run(
         periods = lambda: int(driver.find_element("id", "periods").text or 0)  # noqa: E731
         rt.wait_for(lambda: periods() > 0, 120)
         first, p1 = driver.get_screenshot_as_png(), periods()
-        seen["running"] = driver.find_element("id", "status").text
         # the next periods, however slowly a loaded machine draws them (or the run's end)
         rt.wait_for(lambda: periods() >= p1 + 4 or status() == "finished", 120)
         second, p2 = driver.get_screenshot_as_png(), periods()
@@ -165,8 +164,11 @@ def live(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict[str, Any]]:
 @rt.realtime
 def test_page_plots_update_while_the_run_goes_on(live: dict[str, Any]) -> None:
     p1, p2 = live["periods"]
-    assert live["running"] == "running"
-    assert p2 > p1 > 0
+    # The page drew a part of the run, then more: it updates while the run goes on. (Its
+    # status read after the first drawing could already say finished on a loaded machine:
+    # the page showed 255 of 300 periods first, in one loaded run of make test.)
+    assert 0 < p1 < live["state"]["run"]["periods_total"]
+    assert p2 > p1
     assert live["shots_differ"]
 
 
