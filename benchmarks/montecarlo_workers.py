@@ -6,6 +6,11 @@ every montecarlo.json is the same once the timing fields are left out; and print
 ratio of the median wall times (one worker over two) against the bar 1.7. The machine's
 load average is printed beside it: other processes on the machine lower the ratio.
 
+Beside it, each round measures what the machine itself gives two processes: a fixed
+CPU-bound task (a pure Python loop, :data:`CEILING_TASK`) run alone, then twice at once. Its
+ratio (alone x 2 over the slower of the two) is the most two workers can give on this
+machine at that time; a shared machine's cores do not always scale by 2.
+
 Usage: ``python benchmarks/montecarlo_workers.py [--rounds N] [--runs R] [--duration S]``.
 """
 
@@ -23,6 +28,8 @@ from pathlib import Path
 from typing import Any
 
 BAR = 1.7
+CEILING_TASK = "s = 0\nfor i in range(4_000_000):\n    s += i\n"
+"""The ceiling's task: a second or so of one core, the interpreter's own work only."""
 TIMING = ("wall_s", "cpu_s", "basic_steps_per_s", "peak_rss_mb")
 """Fields of ``meta`` that measure the run rather than describe its result."""
 
@@ -62,6 +69,21 @@ def run(workers: int, args: argparse.Namespace, out: Path) -> tuple[float, dict[
     return wall, doc
 
 
+def _task_wall(procs: int) -> float:
+    """Wall time of :data:`CEILING_TASK` run ``procs`` times at once: the slowest's."""
+    t0 = time.perf_counter()
+    ps = [subprocess.Popen([sys.executable, "-c", CEILING_TASK], stdout=subprocess.DEVNULL)
+          for _ in range(procs)]  # fmt: skip
+    for p in ps:
+        p.wait()
+    return time.perf_counter() - t0
+
+
+def machine_scaling() -> float:
+    """Two processes' throughput over one's, on :data:`CEILING_TASK` (2.0: perfect)."""
+    return 2 * _task_wall(1) / _task_wall(2)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=3, help="runs of each (default 3)")
@@ -70,6 +92,7 @@ def main() -> int:
     args = parser.parse_args()
     walls: dict[int, list[float]] = {1: [], 2: []}
     docs: list[dict[str, Any]] = []
+    ceilings: list[float] = []
     loads = [os.getloadavg()[0]]
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(args.rounds):
@@ -79,12 +102,18 @@ def main() -> int:
                 docs.append(doc)
                 loads.append(os.getloadavg()[0])
                 print(f"round {r + 1}: --workers {workers}: {wall:.2f} s", flush=True)
+            ceilings.append(machine_scaling())
+            print(f"round {r + 1}: the machine's own two-process scaling: {ceilings[-1]:.2f}x")
     same = all(d == docs[0] for d in docs)
     one, two = statistics.median(walls[1]), statistics.median(walls[2])
     ratio = one / two
     print(f"montecarlo.json identical across all runs (timing fields left out): {same}")
     print(f"median wall: --workers 1 {one:.2f} s, --workers 2 {two:.2f} s")
     print(f"throughput ratio 2 workers / 1 worker: {ratio:.2f} (bar {BAR})")
+    print(
+        f"the machine's own two-process scaling, same rounds: median "
+        f"{statistics.median(ceilings):.2f}x (from {min(ceilings):.2f} to {max(ceilings):.2f})"
+    )
     print(
         f"1-min load average during the runs: {min(loads):.2f} to {max(loads):.2f} "
         f"on {os.cpu_count()} cores"
