@@ -17,6 +17,15 @@ class DelayLaw(ABC):
     def sample(self, rng: np.random.Generator, n: int) -> npt.NDArray[np.float64]:
         """``n`` independent delays in seconds."""
 
+    draws_uniform: bool = False
+    """Whether :meth:`sample` is :meth:`from_uniform` of ``rng.random(n)``: then the batch
+    engine draws the uniforms of many runs at once (:mod:`dualrate.simulate.batch.pcg`)."""
+
+    def from_uniform(self, u: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """The delays :meth:`sample` makes of the uniform draws ``u`` (any shape), for a law
+        that :attr:`draws_uniform`."""
+        raise NotImplementedError(f"{type(self).__name__}: does not draw from uniforms")
+
     @property
     @abstractmethod
     def mode(self) -> float:

@@ -43,6 +43,13 @@ class Scaled(DelayLaw):
         return self.factor * self.law.sample(rng, n)
 
     @property
+    def draws_uniform(self) -> bool:  # type: ignore[override]
+        return self.law.draws_uniform
+
+    def from_uniform(self, u: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        return self.factor * self.law.from_uniform(u)
+
+    @property
     def mode(self) -> float:
         return self.factor * self.law.mode
 

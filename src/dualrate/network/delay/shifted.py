@@ -36,10 +36,15 @@ class ShiftedLaw(DelayLaw):
     def _random_ppf(self, u: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
         """Inverse CDF of the random part at the probabilities ``u``, s."""
 
+    draws_uniform = True
+
     def sample(self, rng: np.random.Generator, n: int) -> npt.NDArray[np.float64]:
+        return self.from_uniform(rng.random(n))
+
+    def from_uniform(self, u: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """The inverse CDF of the law truncated at ``max``, at ``u``."""
         top = self._random_cdf(self.max - self.eta) if math.isfinite(self.max) else 1.0
-        u = rng.random(n) * top
-        return self.eta + self._random_ppf(u)
+        return self.eta + self._random_ppf(u * top)
 
     @property
     def upper(self) -> float:

@@ -30,7 +30,8 @@ from dualrate.network.model import NetworkModel
 from dualrate.network.realisation import Realisation
 from dualrate.plant import FloatArray
 from dualrate.sensing import Sensor, sensor_noise_batch
-from dualrate.simulate.batch.seeding import spawned_rngs
+from dualrate.simulate.batch.pcg import pcg64_uniforms
+from dualrate.simulate.batch.seeding import spawn_states, spawned_rngs
 
 BoolArray = npt.NDArray[np.bool_]
 
@@ -150,18 +151,7 @@ def realise_batch(
     :meth:`~dualrate.network.loss.Bernoulli.sample`) and capped for all runs at once
     (:func:`cap_runs_batch`); other loss models are drawn by their own ``sample``.
     """
-    R = len(seeds)
-    tau = np.empty((R, n_periods))
-    raw = {name: np.empty((R, n_periods), dtype=bool) for name in ("lr", "rl")}
-    # The children SeedSequence(seed).spawn(3) gives, for all seeds at once.
-    rngs = zip(*(spawned_rngs(seeds, j) for j in range(3)), strict=True)
-    for i, (r_lr, r_rl, r_tau) in enumerate(rngs):
-        for name, model, rng in (("lr", network.lr, r_lr), ("rl", network.rl, r_rl)):
-            if isinstance(model, Bernoulli):
-                raw[name][i] = rng.random(n_periods) < model.p
-            else:
-                raw[name][i] = model.sample(rng, n_periods)
-        tau[i] = network.delay.sample(r_tau, n_periods)
+    raw, tau = _draw(network, n_periods, seeds)
     lost = {}
     for name, model in (("lr", network.lr), ("rl", network.rl)):
         cap = model.max_consecutive if isinstance(model, Bernoulli) else None
@@ -172,3 +162,41 @@ def realise_batch(
     if sensor is not None and not sensor.exact:
         noise = sensor_noise_batch(seeds, n_periods)
     return BatchRealisation(lost["lr"], lost["rl"], tau, noise)
+
+
+def _draw(
+    network: NetworkModel, n_periods: int, seeds: Sequence[int]
+) -> tuple[dict[str, BoolArray], FloatArray]:
+    """The raw losses of both links (before their caps) and the delays, ``(R, K)`` each, from
+    the three children ``SeedSequence(seed).spawn(3)`` of every seed (``lr``, ``rl``, the
+    delay). A stream that is ``rng.random(K)`` and a function of it (a Bernoulli loss, a law
+    that :attr:`~dualrate.network.delay.base.DelayLaw.draws_uniform`) is drawn for all seeds
+    at once (:func:`~dualrate.simulate.batch.pcg.pcg64_uniforms`); any other is drawn by its
+    model's ``sample`` from the seed's numpy generator. The numbers are the same."""
+    R = len(seeds)
+    models = (network.lr, network.rl)
+    uniform = [isinstance(m, Bernoulli) for m in models] + [network.delay.draws_uniform]
+    try:
+        words = [spawn_states(seeds, j) if uniform[j] else None for j in range(3)]
+    except ValueError:  # seeds beyond one entropy word: numpy's generators throughout
+        words, uniform = [None] * 3, [False] * 3
+    rngs = [None if uniform[j] else spawned_rngs(seeds, j) for j in range(3)]
+    raw: dict[str, BoolArray] = {}
+    for j, (name, model) in enumerate(zip(("lr", "rl"), models, strict=True)):
+        w = words[j]
+        if w is not None and isinstance(model, Bernoulli):
+            raw[name] = pcg64_uniforms(w, n_periods) < model.p
+        else:
+            raw[name] = np.empty((R, n_periods), dtype=bool)
+            for i, rng in enumerate(rngs[j] or ()):
+                if isinstance(model, Bernoulli):
+                    raw[name][i] = rng.random(n_periods) < model.p
+                else:
+                    raw[name][i] = model.sample(rng, n_periods)
+    if words[2] is not None:
+        tau = network.delay.from_uniform(pcg64_uniforms(words[2], n_periods))
+    else:
+        tau = np.empty((R, n_periods))
+        for i, rng in enumerate(rngs[2] or ()):
+            tau[i] = network.delay.sample(rng, n_periods)
+    return raw, tau
