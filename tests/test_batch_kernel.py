@@ -72,6 +72,15 @@ def test_outputs_and_metrics_are_the_equations(
     inside = (np.arange(width) >= n_lo) & (np.arange(width) < n_hi)
     np.testing.assert_allclose(Y.T, full + np.where(inside[:, None], gather, 0.0), atol=1e-12)
     np.testing.assert_allclose(E, E0 + np.abs(Y - y_nom).sum(axis=1), rtol=1e-13)
+    # the error summed over the samples in their order, then added to the run's total
+    # (a loop, not sum(): Python 3.12's sum of floats compensates)
+    want_E = []
+    for e, row in zip(E0, Y, strict=True):
+        t = 0.0
+        for y, n in zip(row, y_nom, strict=True):
+            t = t + abs(float(y) - float(n))
+        want_E.append(float(e) + t)
+    np.testing.assert_array_equal(E, want_E)
     np.testing.assert_array_equal(ymax, Y.max(axis=1))
     np.testing.assert_array_equal(ymin, Y.min(axis=1))
 

@@ -45,6 +45,15 @@ NO_OUTPUT: FloatArray = np.zeros((0, 0))
 """``Y`` where the samples are not kept."""
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _fold(y: float, yn: float, hi: float, lo: float, t: float) -> tuple[float, float, float]:
+    """One output sample ``y`` folded into a run's extremes and its error sum against
+    nominal's ``yn``: a NaN output makes the extremes NaN for good, as ``np.maximum`` does."""
+    hi = y if y > hi or y != y else hi  # a select, not a branch
+    lo = y if y < lo or y != y else lo
+    return hi, lo, t + abs(y - yn)
+
+
 @njit(cache=True, nogil=True, boundscheck=False)
 def period_outputs(
     BT: FloatArray,
@@ -86,43 +95,69 @@ def period_outputs(
     width = y_nom.shape[0]
     K, R = XT.shape
     keep = Y.shape[0] > 0
-    acc = np.empty(R)
+    a0, a1, a2, a3 = np.empty(R), np.empty(R), np.empty(R), np.empty(R)  # four, not rows of one
+    acc = (a0, a1, a2, a3)
     s = np.zeros(R)
     x0 = XT[0]
+    # Four samples at a time: each load of XT[i] serves four sums, and the fold reads and
+    # writes each run's E, max and min once for four samples. Every sum still adds its
+    # terms in the order of i, and the fold takes the samples in their order: the same
+    # operations, in the same order, as one sample at a time (tests/test_batch_kernel.py).
     # Every loop over the runs is a plain range(R): with an offset (runs a block at a time)
-    # the loops are not vectorised, and the kernel takes twice as long, 2,500 runs or 512.
-    for l in range(width):
-        # acc = sum_i BT[l, i] XT[i], in the order of i; three terms a pass keep the order
-        # and a third of the loads and stores of acc
-        b = BT[l, 0]
+    # the loops are not vectorised, and the kernel takes twice as long.
+    for l in range(0, width, 4):
+        n = min(4, width - l)  # the block's samples; the last may have fewer
+        l0, l1, l2, l3 = l, min(l + 1, width - 1), min(l + 2, width - 1), min(l + 3, width - 1)
+        c0, c1, c2, c3 = BT[l0, 0], BT[l1, 0], BT[l2, 0], BT[l3, 0]
         for r in range(R):
-            acc[r] = b * x0[r]
+            x = x0[r]
+            a0[r], a1[r], a2[r], a3[r] = c0 * x, c1 * x, c2 * x, c3 * x
         i = 1
-        while i + 2 < K:
-            b0, b1, b2 = BT[l, i], BT[l, i + 1], BT[l, i + 2]
+        while i + 2 < K:  # three terms a pass
+            p0, q0, r0 = BT[l0, i], BT[l0, i + 1], BT[l0, i + 2]
+            p1, q1, r1 = BT[l1, i], BT[l1, i + 1], BT[l1, i + 2]
+            p2, q2, r2 = BT[l2, i], BT[l2, i + 1], BT[l2, i + 2]
+            p3, q3, r3 = BT[l3, i], BT[l3, i + 1], BT[l3, i + 2]
             xa, xb, xc = XT[i], XT[i + 1], XT[i + 2]
             for r in range(R):
-                acc[r] = ((acc[r] + b0 * xa[r]) + b1 * xb[r]) + b2 * xc[r]
+                u, v, w = xa[r], xb[r], xc[r]
+                a0[r] = ((a0[r] + p0 * u) + q0 * v) + r0 * w
+                a1[r] = ((a1[r] + p1 * u) + q1 * v) + r1 * w
+                a2[r] = ((a2[r] + p2 * u) + q2 * v) + r2 * w
+                a3[r] = ((a3[r] + p3 * u) + q3 * v) + r3 * w
             i += 3
         while i < K:
-            b0 = BT[l, i]
+            p0, p1, p2, p3 = BT[l0, i], BT[l1, i], BT[l2, i], BT[l3, i]
             xa = XT[i]
             for r in range(R):
-                acc[r] += b0 * xa[r]
+                u = xa[r]
+                a0[r] += p0 * u
+                a1[r] += p1 * u
+                a2[r] += p2 * u
+                a3[r] += p3 * u
             i += 1
-        if n_lo <= l < n_hi:
-            tab = TabT[l]
-            for r in range(R):
-                acc[r] += tab[rows[r]] * dP[r]
+        for j in range(n):
+            if n_lo <= l + j < n_hi:
+                tab, aj = TabT[l + j], acc[j]
+                for r in range(R):
+                    aj[r] += tab[rows[r]] * dP[r]
         if keep:
+            for j in range(n):
+                aj = acc[j]
+                for r in range(R):
+                    Y[r, l + j] = aj[r]
+        if n == 4:
+            y0, y1, y2, y3 = y_nom[l0], y_nom[l1], y_nom[l2], y_nom[l3]
             for r in range(R):
-                Y[r, l] = acc[r]
-        yn = y_nom[l]
-        for r in range(R):
-            y = acc[r]
-            hi, lo = ymax[r], ymin[r]
-            ymax[r] = y if y > hi or y != y else hi  # a select, not a branch
-            ymin[r] = y if y < lo or y != y else lo
-            s[r] += abs(y - yn)
+                hi, lo, t = ymax[r], ymin[r], s[r]
+                hi, lo, t = _fold(a0[r], y0, hi, lo, t)
+                hi, lo, t = _fold(a1[r], y1, hi, lo, t)
+                hi, lo, t = _fold(a2[r], y2, hi, lo, t)
+                ymax[r], ymin[r], s[r] = _fold(a3[r], y3, hi, lo, t)
+        else:
+            for j in range(n):
+                aj, yn = acc[j], y_nom[l + j]
+                for r in range(R):
+                    ymax[r], ymin[r], s[r] = _fold(aj[r], yn, ymax[r], ymin[r], s[r])
     for r in range(R):
         E[r] += s[r]
