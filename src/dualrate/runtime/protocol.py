@@ -32,7 +32,6 @@ import math
 import struct
 from dataclasses import dataclass
 from itertools import pairwise
-from typing import Any
 
 from dualrate.runtime.tags import TAG_SIZE, tag
 
@@ -348,33 +347,55 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
     _finite(sent_at, y, u_last, *x)
     pieces: tuple[tuple[int, float], ...] = ()
     if npc:
-        off += 8 * nx
-        pieces = tuple(_PIECE.unpack_from(msg, off + _PIECE.size * i) for i in range(npc))
-        _finite(*(u for _, u in pieces))
-        ns = [n for n, _ in pieces]
+        flat = _PIECES[npc].unpack_from(msg, off + 8 * nx)  # n0, u0, n1, u1, ...
+        ns, us = flat[0::2], flat[1::2]
+        _finite(*us)
         if ns[0] != 0 or any(b <= a for a, b in pairwise(ns)):
             raise ProtocolError("applied", "pieces must start at n = 0 and increase")
+        pieces = tuple(zip(ns, us, strict=True))
     return _datagram(
         direction, plant_id, session, seq, k, sent_at, flags, y, u_last, x, (), pieces, fp, None
     )
 
 
 _new = object.__new__
-_FIELDS = tuple(Datagram.__dataclass_fields__)
+_set = object.__setattr__
 _NO_FINGERPRINT = bytes(FINGERPRINT_SIZE)
 
 
-def _datagram(*fields: Any) -> Datagram:
-    """``Datagram(*fields)`` (all fourteen, in order) for :func:`decode`, in half the time:
-    the frozen dataclass's ``__init__`` sets each field through ``object.__setattr__``; this
-    fills the instance's ``__dict__`` at once (the same fields: ``==``, ``repr``).
+def _datagram(
+    direction: int,
+    plant_id: int,
+    session: int,
+    seq: int,
+    k: int,
+    sent_at: float,
+    flags: int,
+    y: float,
+    u_last: float,
+    x: tuple[float, ...],
+    u_pi: tuple[float, ...],
+    applied: tuple[tuple[int, float], ...],
+    fingerprint: bytes,
+    refusal: Refusal | None,
+) -> Datagram:
+    """``Datagram(...)`` (all fourteen fields, in order) for :func:`decode`, in two fifths of
+    the time: the frozen dataclass's ``__init__`` sets each field through
+    ``object.__setattr__``; this gives the instance its ``__dict__`` at once (the same
+    fields: ``==``, ``repr``).
 
     >>> a = (MEASUREMENT, 1, 2, 3, 4, 0.5, 0, 0.1, 0.0, (0.2,), (), (), bytes(8), None)
     >>> _datagram(*a) == Datagram(*a)
     True
+    >>> list(vars(_datagram(*a))) == list(Datagram.__dataclass_fields__)
+    True
     """
     d = _new(Datagram)
-    d.__dict__.update(zip(_FIELDS, fields, strict=True))
+    _set(d, "__dict__", {
+        "direction": direction, "plant_id": plant_id, "session": session, "seq": seq, "k": k,
+        "sent_at": sent_at, "flags": flags, "y": y, "u_last": u_last, "x": x, "u_pi": u_pi,
+        "applied": applied, "fingerprint": fingerprint, "refusal": refusal,
+    })  # fmt: skip
     return d
 
 
@@ -390,6 +411,9 @@ def peek_header(data: bytes) -> tuple[int, int, int] | None:
 
 _DOUBLES = [struct.Struct(f"!{n}d") for n in range(max(MAX_STATES, MAX_ACTIONS) + 1)]
 """``_DOUBLES[n]``: ``n`` big-endian doubles (the states of a measurement, a packet's actions)."""
+_PIECES = [struct.Struct("!" + "Hd" * n) for n in range(MAX_PIECES + 1)]
+"""``_PIECES[n]``: ``n`` pieces ``(n, u)`` one after the other, each as :data:`_PIECE` packs it
+(``!Hd``, no padding: ten bytes)."""
 
 
 def _finite(*values: float) -> None:
