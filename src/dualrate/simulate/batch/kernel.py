@@ -103,8 +103,9 @@ def period_outputs(
     # writes each run's E, max and min once for four samples. Every sum still adds its
     # terms in the order of i, and the fold takes the samples in their order: the same
     # operations, in the same order, as one sample at a time (tests/test_batch_kernel.py).
-    # Every loop over the runs is a plain range(R): with an offset (runs a block at a time)
-    # the loops are not vectorised, and the kernel takes twice as long.
+    # Every loop over the runs is a plain range(R). Blocking the runs, so that a block's sums
+    # stay in the L1 cache, gains nothing: on views of the arrays the loops are not
+    # vectorised (1.7x slower), on copies of a block they run as fast as they do here.
     for l in range(0, width, 4):
         n = min(4, width - l)  # the block's samples; the last may have fewer
         l0, l1, l2, l3 = l, min(l + 1, width - 1), min(l + 2, width - 1), min(l + 3, width - 1)

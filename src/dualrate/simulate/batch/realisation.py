@@ -147,9 +147,10 @@ def realise_batch(
     :meth:`Scenario.realise <dualrate.scenarios.Scenario.realise>`: when ``sensor`` is
     given and not exact, ``noise`` holds :func:`~dualrate.sensing.sensor_noise_batch` of
     the same seeds. Run ``i`` is therefore what ``dualrate simulate --seed seeds[i]`` sees.
-    The Bernoulli loss models are drawn per seed (the draws of
-    :meth:`~dualrate.network.loss.Bernoulli.sample`) and capped for all runs at once
-    (:func:`cap_runs_batch`); other loss models are drawn by their own ``sample``.
+    The Bernoulli loss models (the draws of :meth:`~dualrate.network.loss.Bernoulli.sample`)
+    and a delay law that draws from uniforms are drawn for all seeds at once (``_draw``), and
+    the losses capped for all runs at once (:func:`cap_runs_batch`); other loss models and
+    laws are drawn by their own ``sample``.
     """
     raw, tau = _draw(network, n_periods, seeds)
     lost = {}
