@@ -32,6 +32,7 @@ import math
 import struct
 from dataclasses import dataclass
 from itertools import pairwise
+from typing import Any
 
 from dualrate.runtime.tags import TAG_SIZE, tag
 
@@ -358,44 +359,23 @@ def decode(data: bytes, key: bytes | None) -> Datagram:
     )
 
 
-_new = object.__new__
-_set = object.__setattr__
+_new, _set = object.__new__, object.__setattr__
 _NO_FINGERPRINT = bytes(FINGERPRINT_SIZE)
 
 
-def _datagram(
-    direction: int,
-    plant_id: int,
-    session: int,
-    seq: int,
-    k: int,
-    sent_at: float,
-    flags: int,
-    y: float,
-    u_last: float,
-    x: tuple[float, ...],
-    u_pi: tuple[float, ...],
-    applied: tuple[tuple[int, float], ...],
-    fingerprint: bytes,
-    refusal: Refusal | None,
-) -> Datagram:
-    """``Datagram(...)`` (all fourteen fields, in order) for :func:`decode`, in two fifths of
-    the time: the frozen dataclass's ``__init__`` sets each field through
-    ``object.__setattr__``; this gives the instance its ``__dict__`` at once (the same
-    fields: ``==``, ``repr``).
+def _datagram(*f: Any) -> Datagram:
+    """``Datagram(*f)`` (all fourteen fields) for :func:`decode` in half the time: its
+    ``__dict__`` given at once, not field by field as the frozen ``__init__`` does.
 
     >>> a = (MEASUREMENT, 1, 2, 3, 4, 0.5, 0, 0.1, 0.0, (0.2,), (), (), bytes(8), None)
-    >>> _datagram(*a) == Datagram(*a)
-    True
-    >>> list(vars(_datagram(*a))) == list(Datagram.__dataclass_fields__)
-    True
+    >>> d = _datagram(*a)
+    >>> d == Datagram(*a), list(vars(d)) == list(Datagram.__dataclass_fields__)
+    (True, True)
     """
     d = _new(Datagram)
-    _set(d, "__dict__", {
-        "direction": direction, "plant_id": plant_id, "session": session, "seq": seq, "k": k,
-        "sent_at": sent_at, "flags": flags, "y": y, "u_last": u_last, "x": x, "u_pi": u_pi,
-        "applied": applied, "fingerprint": fingerprint, "refusal": refusal,
-    })  # fmt: skip
+    _set(d, "__dict__", {"direction": f[0], "plant_id": f[1], "session": f[2], "seq": f[3],
+        "k": f[4], "sent_at": f[5], "flags": f[6], "y": f[7], "u_last": f[8], "x": f[9],
+        "u_pi": f[10], "applied": f[11], "fingerprint": f[12], "refusal": f[13]})  # fmt: skip
     return d
 
 
@@ -412,8 +392,7 @@ def peek_header(data: bytes) -> tuple[int, int, int] | None:
 _DOUBLES = [struct.Struct(f"!{n}d") for n in range(max(MAX_STATES, MAX_ACTIONS) + 1)]
 """``_DOUBLES[n]``: ``n`` big-endian doubles (the states of a measurement, a packet's actions)."""
 _PIECES = [struct.Struct("!" + "Hd" * n) for n in range(MAX_PIECES + 1)]
-"""``_PIECES[n]``: ``n`` pieces ``(n, u)`` one after the other, each as :data:`_PIECE` packs it
-(``!Hd``, no padding: ten bytes)."""
+"""``_PIECES[n]``: ``n`` pieces ``(n, u)`` in a row, each packed as :data:`_PIECE` (10 bytes)."""
 
 
 def _finite(*values: float) -> None:
