@@ -19,12 +19,14 @@ True
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
+from dualrate.network.loss.base import LossModel
 from dualrate.network.loss.bernoulli import Bernoulli
 from dualrate.network.model import NetworkModel
 from dualrate.network.realisation import Realisation
@@ -148,7 +150,7 @@ def realise_batch(
     given and not exact, ``noise`` holds :func:`~dualrate.sensing.sensor_noise_batch` of
     the same seeds. Run ``i`` is therefore what ``dualrate simulate --seed seeds[i]`` sees.
     The Bernoulli loss models (the draws of :meth:`~dualrate.network.loss.Bernoulli.sample`)
-    and a delay law that draws from uniforms are drawn for all seeds at once (``_draw``), and
+    and a delay law that draws from uniforms are drawn for all seeds at once (``_stream``), and
     the losses capped for all runs at once (:func:`cap_runs_batch`); other loss models and
     laws are drawn by their own ``sample``.
     """
@@ -170,34 +172,43 @@ def _draw(
 ) -> tuple[dict[str, BoolArray], FloatArray]:
     """The raw losses of both links (before their caps) and the delays, ``(R, K)`` each, from
     the three children ``SeedSequence(seed).spawn(3)`` of every seed (``lr``, ``rl``, the
-    delay). A stream that is ``rng.random(K)`` and a function of it (a Bernoulli loss, a law
-    that :attr:`~dualrate.network.delay.base.DelayLaw.draws_uniform`) is drawn for all seeds
-    at once (:func:`~dualrate.simulate.batch.pcg.pcg64_uniforms`); any other is drawn by its
-    model's ``sample`` from the seed's numpy generator. The numbers are the same."""
-    R = len(seeds)
-    models = (network.lr, network.rl)
-    uniform = [isinstance(m, Bernoulli) for m in models] + [network.delay.draws_uniform]
-    try:
-        words = [spawn_states(seeds, j) if uniform[j] else None for j in range(3)]
-    except ValueError:  # seeds beyond one entropy word: numpy's generators throughout
-        words, uniform = [None] * 3, [False] * 3
-    rngs = [None if uniform[j] else spawned_rngs(seeds, j) for j in range(3)]
-    raw: dict[str, BoolArray] = {}
-    for j, (name, model) in enumerate(zip(("lr", "rl"), models, strict=True)):
-        w = words[j]
-        if w is not None and isinstance(model, Bernoulli):
-            raw[name] = pcg64_uniforms(w, n_periods) < model.p
+    delay): :func:`_stream` of each. The numbers are the same as drawing them seed by seed."""
+    lr, rl, delay = network.lr, network.rl, network.delay
+
+    def losses(m: LossModel) -> Callable[[FloatArray], BoolArray] | None:
+        return (lambda u: u < m.p) if isinstance(m, Bernoulli) else None
+
+    delays = delay.from_uniform if delay.draws_uniform else None
+    raw = {
+        "lr": _stream(seeds, 0, n_periods, losses(lr), lr.sample, bool),
+        "rl": _stream(seeds, 1, n_periods, losses(rl), rl.sample, bool),
+    }
+    return raw, _stream(seeds, 2, n_periods, delays, delay.sample, float)
+
+
+def _stream(
+    seeds: Sequence[int],
+    j: int,
+    n: int,
+    of_uniform: Callable[[FloatArray], npt.NDArray[Any]] | None,
+    sample: Callable[[np.random.Generator, int], npt.NDArray[Any]],
+    dtype: type,
+) -> npt.NDArray[Any]:
+    """Stream ``j`` of every seed, ``(R, n)``. A stream that is a function of
+    ``rng.random(n)`` (``of_uniform``: a Bernoulli loss, a law that
+    :attr:`~dualrate.network.delay.base.DelayLaw.draws_uniform`) is drawn for all seeds at
+    once (:func:`~dualrate.simulate.batch.pcg.pcg64_uniforms`) when every seed is one entropy
+    word; otherwise each seed's numpy generator draws it, ``sample`` for any other model."""
+    if of_uniform is not None:
+        try:
+            words = spawn_states(seeds, j)
+        except ValueError:  # a seed beyond one entropy word: numpy's generators
+            pass
         else:
-            raw[name] = np.empty((R, n_periods), dtype=bool)
-            for i, rng in enumerate(rngs[j] or ()):
-                if isinstance(model, Bernoulli):
-                    raw[name][i] = rng.random(n_periods) < model.p
-                else:
-                    raw[name][i] = model.sample(rng, n_periods)
-    if words[2] is not None:
-        tau = network.delay.from_uniform(pcg64_uniforms(words[2], n_periods))
+            return of_uniform(pcg64_uniforms(words, n))
+    rngs = spawned_rngs(seeds, j)
+    if of_uniform is not None:
+        rows = [of_uniform(rng.random(n)) for rng in rngs]
     else:
-        tau = np.empty((R, n_periods))
-        for i, rng in enumerate(rngs[2] or ()):
-            tau[i] = network.delay.sample(rng, n_periods)
-    return raw, tau
+        rows = [sample(rng, n) for rng in rngs]
+    return np.array(rows, dtype=dtype).reshape(len(seeds), n)
